@@ -1,0 +1,96 @@
+"""``pano-dataset``: list, inspect and (in later commands) build navigation datasets.
+
+Only argparse is imported at start-up; each command imports what it needs, so ``--help`` and
+input errors answer at once. User mistakes raise ``PanoError``: one line, exit code 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from .errors import PanoError
+
+
+def _robot(path: str | None):
+    from .robot import RobotConfig
+
+    return RobotConfig.from_file(path) if path else RobotConfig()
+
+
+def cmd_envs(args: argparse.Namespace) -> int:
+    from .scenes import BUILTIN, load_scene
+
+    print(f"{'env':<9} {'area m²':>8} {'rooms':>5} {'corridors':>9} {'doors':>5} "
+          f"{'size m':>11}  scene sha256")
+    for name in BUILTIN:
+        s = load_scene(name)
+        x0, y0, x1, y1 = s.bounds
+        corridors = len(s.rooms) - s.room_count
+        print(f"{name:<9} {s.floor_area:>8.1f} {s.room_count:>5} {corridors:>9} "
+              f"{len(s.doors):>5} {x1 - x0:>5.1f}x{y1 - y0:<5.1f}  {s.sha256[:16]}")
+    print("\nProcedural stand-ins for the paper's scans (same floor area and room count), "
+          "not the real Matterport3D / Stanford2D3DS scenes.")
+    return 0
+
+
+def cmd_show(args: argparse.Namespace) -> int:
+    from .scenes import load_scene
+    from .simulator import check_resolution, resolve_renderer
+
+    scene = load_scene(args.env)
+    robot = _robot(args.robot)
+    check_resolution(args.resolution)
+    resolve_renderer(args.renderer)
+    if args.views < 1:
+        raise PanoError(f"--views must be at least 1, got {args.views}")
+    from .show import show_env
+
+    out = Path(args.out or f"{args.env}.png")
+    if out.suffix.lower() != ".png":
+        raise PanoError(f"--out must name a .png file, got {out}")
+    show_env(scene, out, robot, resolution=args.resolution, views=args.views, seed=args.seed,
+             renderer=args.renderer)
+    print(f"wrote {out}")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from . import __version__
+
+    parser = argparse.ArgumentParser(
+        prog="pano-dataset",
+        description="Build imitation-learning datasets for panoramic target-driven navigation.")
+    parser.add_argument("--version", action="version", version=f"pano-dataset {__version__}")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    p = sub.add_parser("envs", help="list the built-in environments")
+    p.set_defaults(func=cmd_envs)
+
+    p = sub.add_parser("show", help="write a PNG of an environment: map, rooms, doors, views")
+    p.add_argument("--env", required=True, help="built-in environment name (see `envs`)")
+    p.add_argument("--out", help="PNG file to write (default: ENV.png)")
+    p.add_argument("--resolution", type=int, default=128, help="view size in pixels (square)")
+    p.add_argument("--views", type=int, default=8, help="number of sample views")
+    p.add_argument("--seed", type=int, default=0, help="seed of the sample view poses")
+    p.add_argument("--robot", help="robot config file (JSON/YAML with RobotConfig fields)")
+    p.add_argument("--renderer", default="auto", help="auto | tiny | egl")
+    p.set_defaults(func=cmd_show)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except PanoError as exc:
+        print(f"pano-dataset: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("pano-dataset: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,197 @@
+"""The 2D navigation map: 1 cm occupancy of the robot's height band, eroded by its footprint.
+
+Cell ``[i, j]`` covers ``x in [ox + j*res, ox + (j+1)*res)``, ``y in [oy + i*res, oy + (i+1)*res)``
+(row 0 at the lowest y, as in ROS map_server after its image flip). Blocked = an obstacle in the
+band between the robot's ground clearance and its height, or no floor. ``free`` says where the
+robot's centre may be: farther than radius + margin from anything blocked, in the largest
+connected free region.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy import ndimage
+
+from .pose import Pose2D
+from .robot import RobotConfig
+from .scenes.spec import Scene
+
+RESOLUTION = 0.01  # m per cell
+MARGIN = 0.02  # extra clearance (m) on top of the robot radius for a free cell
+_EIGHT = np.ones((3, 3), bool)
+
+
+@dataclass
+class NavMap:
+    """Occupancy, clearance and free space of one floor at ``resolution`` metres per cell."""
+
+    blocked: np.ndarray  # bool (H, W)
+    clearance: np.ndarray  # float32 (H, W): metres from the cell centre to anything blocked
+    free: np.ndarray  # bool (H, W)
+    origin: tuple[float, float]
+    resolution: float
+    robot_radius: float
+    margin: float
+    _free_index: np.ndarray | None = field(default=None, repr=False)
+
+    # ------------------------------------------------------------------ construction
+    @classmethod
+    def from_blocked(cls, blocked: np.ndarray, origin: tuple[float, float], robot: RobotConfig,
+                     resolution: float = RESOLUTION, margin: float = MARGIN) -> NavMap:
+        """Erode a blocked-cell grid by the robot and keep the largest connected free region."""
+        # distance from a cell centre to the nearest point of a blocked cell: the centre
+        # distance minus up to half a cell diagonal, so "free" never overstates clearance
+        edt = ndimage.distance_transform_edt(~blocked).astype(np.float32)
+        clearance = np.maximum(edt * resolution - resolution * math.sqrt(0.5), 0.0)
+        ok = clearance > robot.radius + margin
+        labels, n = ndimage.label(ok, structure=_EIGHT)
+        if n == 0:
+            free = ok
+        else:
+            sizes = np.bincount(labels.ravel())
+            sizes[0] = 0
+            free = labels == int(np.argmax(sizes))
+        return cls(blocked, clearance.astype(np.float32), free, origin, resolution,
+                   robot.radius, margin)
+
+    @classmethod
+    def from_scene(cls, scene: Scene, robot: RobotConfig | None = None,
+                   resolution: float = RESOLUTION, margin: float = MARGIN) -> NavMap:
+        """Rasterize a box scene: floors give support, boxes in the robot's band block."""
+        robot = robot or RobotConfig()
+        x0, y0, x1, y1 = scene.bounds
+        pad = 0.5
+        origin = (x0 - pad, y0 - pad)
+        w = int(math.ceil((x1 - x0 + 2 * pad) / resolution))
+        h = int(math.ceil((y1 - y0 + 2 * pad) / resolution))
+        floor = np.zeros((h, w), bool)
+        blocked = np.zeros((h, w), bool)
+        for b in scene.boxes:
+            if b.kind == "floor":
+                target = floor
+            elif b.lo[2] < robot.height and b.hi[2] > robot.ground_clearance:
+                target = blocked
+            else:
+                continue
+            i0, i1, j0, j1 = _cells_overlapping(b.lo, b.hi, origin, resolution, (h, w))
+            target[i0:i1, j0:j1] = True
+        return cls.from_blocked(blocked | ~floor, origin, robot, resolution, margin)
+
+    # ------------------------------------------------------------------ coordinates
+    @property
+    def shape(self) -> tuple[int, int]:
+        return self.blocked.shape
+
+    def to_cell(self, x: float, y: float) -> tuple[int, int]:
+        return (int(math.floor((y - self.origin[1]) / self.resolution)),
+                int(math.floor((x - self.origin[0]) / self.resolution)))
+
+    def to_world(self, i, j):
+        """Centre of cell(s) ``(i, j)`` in metres (scalars or arrays)."""
+        return (self.origin[0] + (np.asarray(j) + 0.5) * self.resolution,
+                self.origin[1] + (np.asarray(i) + 0.5) * self.resolution)
+
+    def _inside(self, i: int, j: int) -> bool:
+        return 0 <= i < self.shape[0] and 0 <= j < self.shape[1]
+
+    def is_free(self, x: float, y: float) -> bool:
+        i, j = self.to_cell(x, y)
+        return self._inside(i, j) and bool(self.free[i, j])
+
+    def clearance_at(self, x: float, y: float) -> float:
+        i, j = self.to_cell(x, y)
+        return float(self.clearance[i, j]) if self._inside(i, j) else 0.0
+
+    @property
+    def free_area(self) -> float:
+        return float(self.free.sum()) * self.resolution**2
+
+    # ------------------------------------------------------------------ sampling
+    def sample_poses(self, rng: np.random.Generator, n: int) -> list[Pose2D]:
+        """``n`` poses at centres of uniformly drawn free cells, with uniform headings."""
+        if self._free_index is None:
+            self._free_index = np.flatnonzero(self.free)
+        if len(self._free_index) == 0:
+            raise ValueError("the navigation map has no free cell")
+        cells = self._free_index[rng.integers(0, len(self._free_index), size=n)]
+        i, j = np.unravel_index(cells, self.shape)
+        xs, ys = self.to_world(i, j)
+        yaws = rng.uniform(-math.pi, math.pi, size=n)
+        return [Pose2D(float(x), float(y), float(a)) for x, y, a in zip(xs, ys, yaws, strict=True)]
+
+    # ------------------------------------------------------------------ planning
+    def costmap(self, weight: float = 4.0, falloff: float = 0.5) -> np.ndarray:
+        """Per-cell travel cost for the planner: 1 in the open, rising to ``1 + weight`` at the
+        edge of free space over ``falloff`` metres; ``inf`` where the robot may not be."""
+        edge = self.robot_radius + self.margin
+        closeness = np.clip(1.0 - (self.clearance - edge) / falloff, 0.0, 1.0)
+        cost = (1.0 + weight * closeness**2).astype(np.float64)
+        cost[~self.free] = np.inf
+        return cost
+
+    def line_of_sight(self, a: tuple[float, float], b: tuple[float, float]) -> bool:
+        """True when every cell on the segment a-b is free."""
+        n = max(2, int(math.hypot(b[0] - a[0], b[1] - a[1]) / (self.resolution * 0.5)) + 1)
+        xs = np.linspace(a[0], b[0], n)
+        ys = np.linspace(a[1], b[1], n)
+        i = np.floor((ys - self.origin[1]) / self.resolution).astype(np.int64)
+        j = np.floor((xs - self.origin[0]) / self.resolution).astype(np.int64)
+        if i.min() < 0 or j.min() < 0 or i.max() >= self.shape[0] or j.max() >= self.shape[1]:
+            return False
+        return bool(self.free[i, j].all())
+
+    def shortest_path(self, a: tuple[float, float], b: tuple[float, float]) -> np.ndarray:
+        """Shortest free path from a to b as (N, 2) metres: 8-connected Dijkstra with Euclidean
+        step costs on the free map, then string-pulled (line-of-sight shortcuts)."""
+        from skimage.graph import MCP_Geometric
+
+        for name, (x, y) in (("start", a), ("goal", b)):
+            if not self.is_free(x, y):
+                raise ValueError(f"{name} ({x:.2f}, {y:.2f}) is not in the free space")
+        start, end = self.to_cell(*a), self.to_cell(*b)
+        cost = np.where(self.free, 1.0, np.inf)
+        mcp = MCP_Geometric(cost, fully_connected=True)
+        mcp.find_costs([start], [end], find_all_ends=True)
+        cells = np.array(mcp.traceback(end))
+        xs, ys = self.to_world(cells[:, 0], cells[:, 1])
+        pts = np.stack([xs, ys], axis=1)
+        pts[0], pts[-1] = a, b
+        return self.string_pull(pts)
+
+    def string_pull(self, pts: np.ndarray) -> np.ndarray:
+        """Drop every waypoint that a straight free segment can skip (greedy, farthest first)."""
+        out = [pts[0]]
+        a, last = 0, len(pts) - 1
+        while a < last:
+            lo, step = a + 1, 1
+            while lo + step <= last and self.line_of_sight(pts[a], pts[lo + step]):
+                lo += step
+                step *= 2
+            hi = min(lo + step, last + 1)
+            while hi - lo > 1:
+                mid = (lo + hi) // 2
+                if self.line_of_sight(pts[a], pts[mid]):
+                    lo = mid
+                else:
+                    hi = mid
+            out.append(pts[lo])
+            a = lo
+        return np.array(out)
+
+    def geodesic(self, a: tuple[float, float], b: tuple[float, float]) -> float:
+        """Length (m) of the shortest free path between two points."""
+        path = self.shortest_path(a, b)
+        return float(np.linalg.norm(np.diff(path, axis=0), axis=1).sum())
+
+
+def _cells_overlapping(lo, hi, origin, res, shape) -> tuple[int, int, int, int]:
+    """Index ranges of the cells a box footprint overlaps (touching an edge does not count)."""
+    j0 = math.floor((lo[0] - origin[0]) / res + 1e-6)
+    j1 = math.ceil((hi[0] - origin[0]) / res - 1e-6)
+    i0 = math.floor((lo[1] - origin[1]) / res + 1e-6)
+    i1 = math.ceil((hi[1] - origin[1]) / res - 1e-6)
+    h, w = shape
+    return max(i0, 0), min(i1, h), max(j0, 0), min(j1, w)

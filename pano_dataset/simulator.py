@@ -1,0 +1,211 @@
+"""The pybullet simulator: a robot that moves in discrete actions and renders RGBD views.
+
+pybullet runs headless (DIRECT). The static scene is one textured mesh body for rendering; its
+boxes are pybullet collision shapes, and the robot is a cylinder shape, not a body (it would be
+drawn in its own camera): collisions are ``getClosestPoints`` queries between the shapes.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import os
+import pkgutil
+from dataclasses import dataclass
+from enum import IntEnum
+
+import numpy as np
+
+from .errors import PanoError
+from .pose import Pose2D
+from .robot import RobotConfig
+from .scenes.mesh import export_obj
+from .scenes.spec import Scene
+
+RENDERERS = ("auto", "tiny", "egl")
+NEAR, FAR = 0.02, 100.0  # clip planes (m); depth outside the robot's range reads 0
+COLLISION_KINDS = ("wall", "lintel", "furniture", "picture")
+COLLISION_SUBSTEP = 0.05  # forward moves are checked every 5 cm
+
+
+class Action(IntEnum):
+    """The paper's discrete actions (``stop`` ends an episode). The order is the one-hot order."""
+
+    FORWARD = 0
+    LEFT = 1
+    RIGHT = 2
+    STOP = 3
+
+
+@dataclass(frozen=True)
+class RGBD:
+    """One camera frame: RGB (H, W, 3) uint8 and depth (H, W) uint16 millimetres (0 = none)."""
+
+    rgb: np.ndarray
+    depth: np.ndarray
+
+
+@dataclass(frozen=True)
+class StepResult:
+    pose: Pose2D
+    collided: bool
+
+
+def gpu_present() -> bool:
+    """True where an NVIDIA GPU device node exists (then EGL renders on the GPU)."""
+    return os.path.exists("/dev/nvidia0")
+
+
+def resolve_renderer(renderer: str) -> str:
+    """``auto`` -> ``egl`` with a GPU, else ``tiny``; ``$PANO_RENDERER`` overrides ``auto``."""
+    if renderer not in RENDERERS:
+        raise PanoError(f"unknown renderer {renderer!r}; choose one of {', '.join(RENDERERS)}")
+    if renderer == "auto":
+        renderer = os.environ.get("PANO_RENDERER", "auto")
+        if renderer not in RENDERERS:
+            raise PanoError(f"PANO_RENDERER={renderer!r}; choose one of {', '.join(RENDERERS)}")
+    if renderer == "auto":
+        renderer = "egl" if gpu_present() else "tiny"
+    return renderer
+
+
+def check_resolution(resolution: int) -> int:
+    if isinstance(resolution, bool) or not isinstance(resolution, int) or not (
+            8 <= resolution <= 2048):
+        raise PanoError(f"resolution must be an integer in [8, 2048], got {resolution!r}")
+    return resolution
+
+
+class Simulator:
+    """A robot in a scene: ``reset(pose)``, ``step(action)``, ``render()``, ``panorama()``.
+
+    Example::
+
+        sim = Simulator(load_scene("house2"), resolution=128)
+        sim.reset(Pose2D(2.0, 3.0, 0.0))
+        result = sim.step(Action.FORWARD)   # result.collided, result.pose
+        frame = sim.render()                # frame.rgb, frame.depth (mm)
+    """
+
+    def __init__(self, scene: Scene, robot: RobotConfig | None = None, resolution: int = 128,
+                 renderer: str = "auto") -> None:
+        import pybullet
+        from pybullet_utils.bullet_client import BulletClient
+
+        self.scene = scene
+        self.robot = robot or RobotConfig()
+        self.resolution = check_resolution(resolution)
+        self.renderer = resolve_renderer(renderer)
+        self._p = BulletClient(connection_mode=pybullet.DIRECT)
+        p = self._p
+        self._plugin = -1
+        if self.renderer == "egl":
+            egl = pkgutil.get_loader("eglRenderer")
+            # the plugin must be loaded before any visual shape is created
+            self._plugin = p.loadPlugin(egl.get_filename(), "_eglRendererPlugin") if egl else -1
+            if self._plugin < 0:
+                raise PanoError("the EGL renderer plugin could not be loaded; use renderer='tiny'")
+        self._render_flag = (pybullet.ER_BULLET_HARDWARE_OPENGL if self.renderer == "egl"
+                             else pybullet.ER_TINY_RENDERER)
+        self._no_seg = pybullet.ER_NO_SEGMENTATION_MASK
+
+        obj = export_obj(scene)
+        visual = p.createVisualShape(pybullet.GEOM_MESH, fileName=str(obj))
+        self._visual_body = p.createMultiBody(0, -1, visual)
+        # collision geometry: one pybullet box shape per scene box, queried against the robot's
+        # cylinder shape directly (bodies would be drawn by TinyRenderer, and a compound shape
+        # holds at most 16 children); a numpy bounding-box test picks the candidates
+        self._boxes = scene.boxes_array(COLLISION_KINDS)
+        self._box_shapes = [
+            (p.createCollisionShape(pybullet.GEOM_BOX, halfExtents=((b[3:] - b[:3]) / 2).tolist()),
+             ((b[3:] + b[:3]) / 2).tolist()) for b in self._boxes]
+        r = self.robot
+        self._robot_shape = p.createCollisionShape(
+            pybullet.GEOM_CYLINDER, radius=r.radius, height=r.height - r.ground_clearance)
+        self._robot_z = r.ground_clearance + (r.height - r.ground_clearance) / 2
+        self._proj = p.computeProjectionMatrixFOV(r.fov_deg, 1.0, NEAR, FAR)
+        self.pose = Pose2D(0.0, 0.0, 0.0)
+
+    # ------------------------------------------------------------------ life cycle
+    def close(self) -> None:
+        if self._p is not None:
+            if self._plugin >= 0:
+                self._p.unloadPlugin(self._plugin)
+            self._p.disconnect()
+            self._p = None
+
+    def __enter__(self) -> Simulator:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def __del__(self) -> None:
+        with contextlib.suppress(Exception):  # interpreter shutdown
+            self.close()
+
+    # ------------------------------------------------------------------ motion
+    def collides(self, pose: Pose2D) -> bool:
+        """True when the robot's cylinder at ``pose`` touches the scene."""
+        r = self.robot.radius
+        b = self._boxes
+        near = np.flatnonzero((b[:, 0] - r <= pose.x) & (pose.x <= b[:, 3] + r)
+                              & (b[:, 1] - r <= pose.y) & (pose.y <= b[:, 4] + r))
+        pos = [pose.x, pose.y, self._robot_z]
+        for k in near:
+            shape, centre = self._box_shapes[k]
+            if self._p.getClosestPoints(bodyA=-1, bodyB=-1, distance=0.0,
+                                        collisionShapeA=shape, collisionShapePositionA=centre,
+                                        collisionShapeB=self._robot_shape,
+                                        collisionShapePositionB=pos):
+                return True
+        return False
+
+    def reset(self, pose: Pose2D) -> None:
+        """Place the robot; a pose that touches the scene is refused."""
+        if self.collides(pose):
+            raise ValueError(f"reset pose {pose} collides with the scene")
+        self.pose = pose
+
+    def step(self, action: Action | int) -> StepResult:
+        """Apply one action. A forward move that would touch the scene is a collision: it is
+        reported and the robot stays where it was."""
+        action = Action(action)
+        r = self.robot
+        if action == Action.FORWARD:
+            n = max(1, math.ceil(r.forward_step / COLLISION_SUBSTEP - 1e-9))
+            for k in range(1, n + 1):
+                if self.collides(self.pose.forward(r.forward_step * k / n)):
+                    return StepResult(self.pose, True)
+            self.pose = self.pose.forward(r.forward_step)
+        elif action == Action.LEFT:
+            self.pose = self.pose.turned(r.turn_step)
+        elif action == Action.RIGHT:
+            self.pose = self.pose.turned(-r.turn_step)
+        # a round base turning in place never sweeps new space; STOP does nothing
+        return StepResult(self.pose, False)
+
+    # ------------------------------------------------------------------ rendering
+    def render(self, pose: Pose2D | None = None) -> RGBD:
+        """RGBD from the robot's camera at ``pose`` (default: the current pose)."""
+        pose = pose or self.pose
+        r, n = self.robot, self.resolution
+        eye = [pose.x, pose.y, r.camera_height]
+        target = [pose.x + math.cos(pose.yaw), pose.y + math.sin(pose.yaw), r.camera_height]
+        view = self._p.computeViewMatrix(eye, target, [0, 0, 1])
+        _, _, rgba, zbuf, _ = self._p.getCameraImage(
+            n, n, view, self._proj, renderer=self._render_flag, flags=self._no_seg,
+            shadow=0, lightDirection=[0.4, 0.3, 1.0], lightAmbientCoeff=0.6,
+            lightDiffuseCoeff=0.45, lightSpecularCoeff=0.0)
+        rgb = np.asarray(rgba, np.uint8).reshape(n, n, 4)[..., :3].copy()
+        zbuf = np.asarray(zbuf, np.float64).reshape(n, n)
+        depth = FAR * NEAR / (FAR - (FAR - NEAR) * zbuf)
+        valid = (zbuf < 1.0) & (depth >= r.depth_min) & (depth <= r.depth_max)
+        depth_mm = np.where(valid, np.rint(depth * 1000.0), 0).astype(np.uint16)
+        return RGBD(rgb, depth_mm)
+
+    def panorama(self, pose: Pose2D | None = None, views: int = 8) -> list[RGBD]:
+        """``views`` frames at the pose, the first at its heading, then every 360/views degrees
+        counter-clockwise (8 views: 45 degrees apart, as the paper's goal panoramas)."""
+        pose = pose or self.pose
+        return [self.render(pose.turned(2 * math.pi * k / views)) for k in range(views)]

@@ -1,0 +1,57 @@
+import json
+import subprocess
+import sys
+
+import pytest
+
+from pano_dataset.cli import main
+
+
+def run(*args):
+    return subprocess.run([sys.executable, "-m", "pano_dataset.cli", *args], capture_output=True,
+                          text=True)
+
+
+def test_envs_lists_the_builtins(capsys):
+    assert main(["envs"]) == 0
+    out = capsys.readouterr().out
+    for name in ("house2", "house1", "house17", "area2", "area1"):
+        assert name in out
+    assert "stand-ins" in out
+
+
+def test_cli_start_up_imports_neither_torch_nor_lerobot():
+    code = ("import sys; from pano_dataset.cli import main; main(['envs']); "
+            "print(any(m.split('.')[0] in ('torch', 'lerobot') for m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip().splitlines()[-1] == "False"
+
+
+@pytest.mark.parametrize("args,message", [
+    (["show", "--env", "house3"], "unknown env 'house3'; known envs: house2, house1"),
+    (["show", "--env", "house2", "--resolution", "2"], "resolution must be an integer"),
+    (["show", "--env", "house2", "--renderer", "vulkan"], "unknown renderer"),
+    (["show", "--env", "house2", "--out", "map.jpg"], "--out must name a .png file"),
+])
+def test_bad_input_is_one_line_exit_2(args, message):
+    result = run(*args)
+    assert result.returncode == 2
+    assert "Traceback" not in result.stderr
+    lines = [ln for ln in result.stderr.splitlines() if ln.strip()]
+    assert len(lines) == 1 and message in lines[0]
+
+
+def test_bad_robot_file_is_one_line_exit_2(tmp_path):
+    robot = tmp_path / "robot.json"
+    robot.write_text(json.dumps({"base_diameter": 0}))
+    result = run("show", "--env", "house2", "--robot", str(robot))
+    assert result.returncode == 2 and "Traceback" not in result.stderr
+    assert "base_diameter must be a positive number" in result.stderr
+
+
+def test_show_writes_a_png(tmp_path):
+    out = tmp_path / "house2.png"
+    assert main(["show", "--env", "house2", "--out", str(out), "--resolution", "64",
+                 "--views", "4", "--renderer", "tiny"]) == 0
+    data = out.read_bytes()
+    assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 20_000
