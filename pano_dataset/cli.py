@@ -56,6 +56,34 @@ def cmd_show(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_build(args: argparse.Namespace) -> int:
+    import os
+    import shlex
+
+    from .build import build, summary_lines
+    from .config import BuildConfig, preset_values
+    from .scenes import load_scene
+    from .simulator import resolve_renderer
+
+    scene = load_scene(args.env)
+    values = preset_values(args.preset, args.env)
+    for key in ("goals", "episodes", "resolution"):
+        if getattr(args, key) is not None:
+            values[key] = getattr(args, key)
+    config = BuildConfig(
+        env=args.env, scene_sha256=scene.sha256, kind=args.kind, seed=args.seed,
+        renderer=resolve_renderer(args.renderer), robot=_robot(args.robot),
+        out=Path(args.out) if args.out else None, repo_prefix=args.repo_prefix,
+        workers=(os.cpu_count() or 1) if args.workers is None else args.workers,
+        overwrite=args.overwrite,
+        command=" ".join(["pano-dataset", *map(shlex.quote, sys.argv[1:])]), **values)
+    results = build(config, dry_run=args.dry_run)
+    if not args.dry_run:
+        for line in summary_lines(config, results):
+            print(line)
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     from . import __version__
 
@@ -77,6 +105,32 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--robot", help="robot config file (JSON/YAML with RobotConfig fields)")
     p.add_argument("--renderer", default="auto", help="auto | tiny | egl")
     p.set_defaults(func=cmd_show)
+
+    p = sub.add_parser("build", help="build goal panoramas and expert trajectories as LeRobot "
+                       "datasets", description="Build LeRobot datasets for one environment: "
+                       "<env>-panoramas (one 8-view episode per goal) and <env>-trajectories "
+                       "(expert episodes to those goals).")
+    p.add_argument("--env", required=True, help="built-in environment name (see `envs`)")
+    p.add_argument("--kind", default="trajectories", choices=["trajectories", "panoramas"],
+                   help="what to build (trajectories also build their panoramas)")
+    p.add_argument("--preset", default="default", choices=["tiny", "default", "paper"],
+                   help="counts and resolution: tiny (tests), default (a 2-core machine), "
+                   "paper (the paper's counts)")
+    p.add_argument("--goals", type=int, help="goal locations (80/20 train/test split by goal)")
+    p.add_argument("--episodes", type=int, help="expert trajectories, shared among the goals")
+    p.add_argument("--resolution", type=int, help="image size in pixels (square)")
+    p.add_argument("--seed", type=int, default=0, help="seed of every random choice")
+    p.add_argument("--out", help="write the roots to OUT/<env>-<kind>/ instead of "
+                   "$HF_LEROBOT_HOME/<prefix>/<env>-<kind>/")
+    p.add_argument("--repo-prefix", default="pano", help="namespace of the repo ids")
+    p.add_argument("--workers", type=int, help="worker processes (default: all cores)")
+    p.add_argument("--robot", help="robot config file (JSON/YAML with RobotConfig fields)")
+    p.add_argument("--renderer", default="auto", help="auto | tiny | egl")
+    p.add_argument("--overwrite", action="store_true",
+                   help="replace roots that hold data of another config")
+    p.add_argument("--dry-run", action="store_true",
+                   help="print the estimated frames and disk size, build nothing")
+    p.set_defaults(func=cmd_build)
     return parser
 
 

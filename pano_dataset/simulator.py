@@ -205,7 +205,11 @@ class Simulator:
         return RGBD(rgb, depth_mm)
 
     def panorama(self, pose: Pose2D | None = None, views: int = 8) -> list[RGBD]:
-        """``views`` frames at the pose, the first at its heading, then every 360/views degrees
-        counter-clockwise (8 views: 45 degrees apart, as the paper's goal panoramas)."""
-        pose = pose or self.pose
-        return [self.render(pose.turned(2 * math.pi * k / views)) for k in range(views)]
+        """``views`` frames at the pose (see ``panorama_poses``)."""
+        return [self.render(p) for p in panorama_poses(pose or self.pose, views)]
+
+
+def panorama_poses(pose: Pose2D, views: int = 8) -> list[Pose2D]:
+    """The first view at the pose's heading, then every 360/views degrees counter-clockwise
+    (8 views: 45 degrees apart, as the paper's goal panoramas)."""
+    return [pose.turned(2 * math.pi * k / views) for k in range(views)]

@@ -3,9 +3,15 @@
 from __future__ import annotations
 
 import os
+import tempfile
 
 os.environ.setdefault("HF_HUB_OFFLINE", "1")
 os.environ.setdefault("HF_DATASETS_OFFLINE", "1")
+# lerobot reads its dataset home at import time: point it (and the Hugging Face caches) at a
+# private folder before anything imports lerobot
+_home = tempfile.mkdtemp(prefix="pano-tests-")
+os.environ["HF_LEROBOT_HOME"] = os.path.join(_home, "lerobot")
+os.environ["HF_DATASETS_CACHE"] = os.path.join(_home, "datasets-cache")
 
 import pytest  # noqa: E402
 
@@ -37,3 +43,15 @@ def house2_sim(house2):
     sim = Simulator(house2, resolution=64, renderer="tiny")
     yield sim
     sim.close()
+
+
+@pytest.fixture(scope="session")
+def tiny_build():
+    """A tiny house2 build (panoramas + trajectories) at $HF_LEROBOT_HOME/pano/."""
+    from pathlib import Path
+
+    from pano_dataset.cli import main
+
+    assert main(["build", "--env", "house2", "--preset", "tiny", "--workers", "2"]) == 0
+    home = Path(os.environ["HF_LEROBOT_HOME"]) / "pano"
+    return {"panoramas": home / "house2-panoramas", "trajectories": home / "house2-trajectories"}

@@ -1,0 +1,129 @@
+"""Expert trajectories: plan, discretize, execute with collision checks, reject and resample."""
+
+from __future__ import annotations
+
+import math
+from collections import Counter
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .discretizer import DiscretizeError, discretize
+from .goals import Goal
+from .navmap import NavMap
+from .planner import GoalPlanner
+from .pose import Pose2D
+from .simulator import Action, Simulator
+
+END_TOLERANCE = 0.1  # metres: an executed trajectory must end this close to its goal
+MIN_START_DISTANCE = 1.0  # metres (straight line) between a start and its goal
+MAX_CANDIDATES = 50  # candidate starts tried per trajectory before giving up
+
+
+@dataclass(frozen=True)
+class Trajectory:
+    """An executed expert trajectory: the pose before each action, the actions (ending in
+    STOP), the pose it ended at, and what the planner said about it."""
+
+    goal: Goal
+    poses: list[Pose2D]
+    actions: list[Action]
+    end: Pose2D
+    geodesic: float
+    plan_length: float
+    retries: int
+
+    @property
+    def start(self) -> Pose2D:
+        return self.poses[0]
+
+    @property
+    def path_length(self) -> float:
+        """Executed path length (m): the sum of the forward steps actually driven."""
+        return float(sum(a.distance_to(b) for a, b in zip(self.poses[:-1], self.poses[1:],
+                                                          strict=True)))
+
+    @property
+    def end_error(self) -> float:
+        return self.end.distance_to(self.goal.pose)
+
+
+@dataclass
+class Rejections:
+    """Why candidate trajectories were thrown away, by reason."""
+
+    reasons: Counter = field(default_factory=Counter)
+
+    @property
+    def total(self) -> int:
+        return sum(self.reasons.values())
+
+
+class ExpertError(RuntimeError):
+    pass
+
+
+def execute(sim: Simulator, start: Pose2D, actions: list[Action]) -> tuple[list[Pose2D], bool]:
+    """Run actions from ``start``: the pose before each one, and whether any move collided."""
+    sim.reset(start)
+    poses = []
+    for a in actions:
+        poses.append(sim.pose)
+        if sim.step(a).collided:
+            return poses, True
+    return poses, False
+
+
+def candidates(navmap: NavMap, planner: GoalPlanner, goal: Goal, rng: np.random.Generator,
+               robot, rejections: Rejections):
+    """Endless (start, plan, actions) candidates for ``goal``: random starts at least 1 m
+    away, planned and discretized; those that cannot be are counted and skipped."""
+    while True:
+        start = _draw_start(navmap, goal, rng)
+        (plan,) = planner.plan([(start.x, start.y)])
+        if plan is None:
+            rejections.reasons["unreachable"] += 1
+            continue
+        try:
+            actions = discretize(start, plan.waypoints, robot)
+        except DiscretizeError:
+            rejections.reasons["no_stop"] += 1
+            continue
+        yield start, plan, actions
+
+
+def expert_trajectories(sim: Simulator, navmap: NavMap, goal: Goal, count: int,
+                        rng: np.random.Generator, rejections: Rejections | None = None,
+                        factor: int = 2) -> list[Trajectory]:
+    """``count`` collision-free trajectories from random starts to ``goal``, each ending
+    within 0.1 m of it; one planner (two Dijkstra fields) serves them all."""
+    rejections = rejections if rejections is not None else Rejections()
+    if count == 0:
+        return []
+    planner = GoalPlanner(navmap, (goal.pose.x, goal.pose.y), factor=factor)
+    stream = candidates(navmap, planner, goal, rng, sim.robot, rejections)
+    out: list[Trajectory] = []
+    for _ in range(count):
+        for retries in range(MAX_CANDIDATES):
+            start, plan, actions = next(stream)
+            poses, collided = execute(sim, start, actions)
+            if collided:
+                rejections.reasons["collision"] += 1
+                continue
+            if sim.pose.distance_to(goal.pose) > END_TOLERANCE:
+                rejections.reasons["end_error"] += 1
+                continue
+            out.append(Trajectory(goal, poses, actions, sim.pose, plan.geodesic, plan.length,
+                                  retries))
+            break
+        else:
+            raise ExpertError(f"goal {goal.index}: no valid trajectory in {MAX_CANDIDATES} "
+                              "candidate starts")
+    return out
+
+
+def _draw_start(navmap: NavMap, goal: Goal, rng: np.random.Generator) -> Pose2D:
+    while True:
+        (p,) = navmap.sample_poses(rng, 1)
+        if math.hypot(p.x - goal.pose.x, p.y - goal.pose.y) >= MIN_START_DISTANCE:
+            return p

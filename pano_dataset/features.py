@@ -1,0 +1,41 @@
+"""The frame features of each dataset kind: the one place their names, dtypes and shapes live.
+
+See docs/dataset-format.md for units and frames.
+"""
+
+from __future__ import annotations
+
+FPS = 10  # trajectories: one frame per action at 10 actions per second of simulated time
+TASK = "navigate to the goal shown by the panorama"
+ACTION_NAMES = ["forward", "left", "right", "stop"]
+POSE_NAMES = ["x", "y", "yaw"]
+
+
+def _image(resolution: int) -> dict:
+    return {"dtype": "image", "shape": (resolution, resolution, 3),
+            "names": ["height", "width", "channels"]}
+
+
+def _depth(resolution: int) -> dict:
+    return {"dtype": "uint16", "shape": (resolution, resolution, 1),
+            "names": ["height", "width", "channels"]}
+
+
+def _vector(dtype: str, names: list[str]) -> dict:
+    return {"dtype": dtype, "shape": (len(names),), "names": names}
+
+
+def features(kind: str, resolution: int) -> dict:
+    """LeRobot feature spec of a dataset kind (``trajectories`` or ``panoramas``)."""
+    common = {
+        "observation.images.rgb": _image(resolution),
+        "observation.depth": _depth(resolution),
+        "observation.state": _vector("float32", POSE_NAMES),
+        "goal.index": _vector("int64", ["goal_index"]),
+    }
+    if kind == "trajectories":
+        return {**common, "action": _vector("float32", ACTION_NAMES),
+                "goal.pose": _vector("float32", POSE_NAMES)}
+    if kind == "panoramas":
+        return {**common, "view.index": _vector("int64", ["view_index"])}
+    raise ValueError(f"unknown dataset kind {kind!r}")

@@ -1,0 +1,96 @@
+"""The work a build hands to its process pool: plan a goal's trajectories, render episodes.
+
+Every job depends only on the config and its goal (each goal draws from its own seeded
+generator), never on which worker runs it or how many there are. A worker keeps the scene,
+map and simulator of the current config between jobs.
+"""
+
+from __future__ import annotations
+
+from collections import Counter
+from dataclasses import dataclass
+
+import numpy as np
+
+from .config import PLANNER, BuildConfig
+from .expert import Rejections, Trajectory, expert_trajectories
+from .features import ACTION_NAMES, TASK
+from .goals import Goal, sample_goals
+from .navmap import NavMap
+from .scenes import load_scene
+from .simulator import RGBD, Simulator, panorama_poses
+
+_STREAM_GOALS, _STREAM_STARTS = 1, 2  # seed streams: np.random.default_rng([seed, stream, ...])
+_world: dict = {}
+
+
+def starts_rng(config: BuildConfig, goal_index: int) -> np.random.Generator:
+    """The generator of goal ``goal_index``'s trajectory starts."""
+    return np.random.default_rng([config.seed, _STREAM_STARTS, goal_index])
+
+
+def goal_set(config: BuildConfig, navmap: NavMap) -> list[Goal]:
+    """The environment's goal set: the same for every kind built from this config."""
+    return sample_goals(navmap, config.goals, np.random.default_rng([config.seed, _STREAM_GOALS]))
+
+
+def world(config: BuildConfig) -> tuple:
+    """(scene, navmap, simulator, goals) of this config in this process, built once."""
+    key = (config.env, config.scene_sha256, config.robot, config.resolution, config.renderer,
+           config.seed, config.goals)
+    if _world.get("key") != key:
+        if "sim" in _world:
+            _world["sim"].close()
+        scene = load_scene(config.env)
+        navmap = NavMap.from_scene(scene, config.robot)
+        sim = Simulator(scene, config.robot, resolution=config.resolution,
+                        renderer=config.renderer)
+        _world.update(key=key, scene=scene, navmap=navmap, sim=sim,
+                      goals=goal_set(config, navmap))
+    return _world["scene"], _world["navmap"], _world["sim"], _world["goals"]
+
+
+@dataclass(frozen=True)
+class GoalPlan:
+    """A goal's executed (not yet rendered) trajectories and why candidates were rejected."""
+
+    goal: int
+    trajectories: list[Trajectory]
+    rejections: Counter
+
+
+def plan_goal(config: BuildConfig, g: int) -> GoalPlan:
+    _, navmap, sim, goals = world(config)
+    rejections = Rejections()
+    trajectories = expert_trajectories(sim, navmap, goals[g], config.episodes_per_goal()[g],
+                                       starts_rng(config, g), rejections,
+                                       factor=PLANNER["factor"])
+    return GoalPlan(g, trajectories, Counter(rejections.reasons))
+
+
+def _frame(rgbd: RGBD, **values) -> dict:
+    return {"observation.images.rgb": rgbd.rgb,
+            "observation.depth": rgbd.depth[..., None], **values, "task": TASK}
+
+
+_ONE_HOT = np.eye(len(ACTION_NAMES), dtype=np.float32)
+
+
+def render_trajectory(config: BuildConfig, t: Trajectory) -> list[dict]:
+    """The LeRobot frames of a trajectory: the view before each action, and the action."""
+    _, _, sim, _ = world(config)
+    gi = np.array([t.goal.index], np.int64)
+    goal_pose = t.goal.pose.as_array()
+    return [_frame(sim.render(pose), **{"observation.state": pose.as_array(),
+                                        "action": _ONE_HOT[int(a)], "goal.index": gi,
+                                        "goal.pose": goal_pose})
+            for pose, a in zip(t.poses, t.actions, strict=True)]
+
+
+def render_panorama(config: BuildConfig, g: int) -> list[dict]:
+    """The 8 LeRobot frames of goal ``g``'s panorama (view 0 at the goal's heading)."""
+    _, _, sim, goals = world(config)
+    gi = np.array([g], np.int64)
+    return [_frame(sim.render(pose), **{"observation.state": pose.as_array(), "goal.index": gi,
+                                        "view.index": np.array([v], np.int64)})
+            for v, pose in enumerate(panorama_poses(goals[g].pose))]

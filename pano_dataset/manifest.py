@@ -1,0 +1,138 @@
+"""pano's own files inside a dataset root (``pano/``): manifest, episode table, scene.
+
+LeRobot's ``meta/`` and ``data/`` stay LeRobot's alone. The manifest holds a sha256 per file
+(integrity) and a content sha256 (reproducibility): lerobot's writer puts a folder-dependent
+fingerprint into parquet metadata and ``stats.json`` key order varies, so identical data does
+not give identical bytes; the content hash is taken over decoded values instead.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from pathlib import Path
+
+import numpy as np
+
+from .navmap import NavMap
+from .scenes.spec import Scene
+
+MANIFEST = "pano/manifest.json"
+EPISODES = "pano/episodes.parquet"
+
+
+def file_sha256(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def file_hashes(root: Path) -> dict[str, str]:
+    """sha256 of every file in the root but the manifest itself, by relative path."""
+    return {p.relative_to(root).as_posix(): file_sha256(p)
+            for p in sorted(root.rglob("*")) if p.is_file() and p.relative_to(root).as_posix()
+            != MANIFEST}
+
+
+def _hash_array(h, arr) -> None:
+    """Feed a pyarrow array's values (not its buffers' layout) into a hash."""
+    import pyarrow as pa
+
+    t = arr.type
+    if pa.types.is_struct(t):
+        for k in range(t.num_fields):
+            h.update(t.field(k).name.encode())
+            _hash_array(h, arr.field(k))
+    elif pa.types.is_list(t) or pa.types.is_large_list(t) or pa.types.is_fixed_size_list(t):
+        lengths = arr.value_lengths().to_numpy(zero_copy_only=False)
+        h.update(np.asarray(lengths, np.int64).tobytes())
+        _hash_array(h, arr.flatten())
+    elif pa.types.is_integer(t) or pa.types.is_floating(t) or pa.types.is_boolean(t):
+        h.update(str(t).encode())
+        h.update(np.ascontiguousarray(arr.to_numpy(zero_copy_only=False)).tobytes())
+    else:  # strings, binaries and anything else: by value
+        for v in arr.to_pylist():
+            b = b"\0" if v is None else (v if isinstance(v, bytes) else repr(v).encode())
+            h.update(len(b).to_bytes(8, "little"))
+            h.update(b)
+
+
+def parquet_values_sha256(paths: list[Path], h=None) -> str:
+    """Hash of the values of parquet files, column by column in name order."""
+    import pyarrow.parquet as pq
+
+    h = h or hashlib.sha256()
+    for path in paths:
+        table = pq.read_table(path)
+        for name in sorted(table.column_names):
+            h.update(name.encode())
+            _hash_array(h, table.column(name).combine_chunks())
+    return h.hexdigest()
+
+
+def _canonical(value):
+    """JSON values with floats rounded to 9 significant digits (summation-order noise)."""
+    if isinstance(value, dict):
+        return {k: _canonical(value[k]) for k in sorted(value)}
+    if isinstance(value, list):
+        return [_canonical(v) for v in value]
+    if isinstance(value, float):
+        return float(f"{value:.9g}")
+    return value
+
+
+def content_sha256(root: Path) -> str:
+    """Hash of what the dataset says: frame values, LeRobot metadata values, pano's tables."""
+    h = hashlib.sha256()
+    for rel in ("meta/info.json", "meta/stats.json"):
+        h.update(json.dumps(_canonical(json.loads((root / rel).read_text())),
+                            sort_keys=True).encode())
+    files = sorted(root.glob("data/**/*.parquet")) + sorted(root.glob("meta/**/*.parquet"))
+    files.append(root / EPISODES)
+    return parquet_values_sha256(files, h)
+
+
+def write_episodes(root: Path, rows: list[dict]) -> None:
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    table = pa.Table.from_pylist([{"episode_index": k, **r} for k, r in enumerate(rows)])
+    (root / "pano").mkdir(parents=True, exist_ok=True)
+    pq.write_table(table, root / EPISODES)
+
+
+def write_scene(root: Path, scene: Scene, navmap: NavMap) -> None:
+    """The scene spec and the 1 cm occupancy map (ROS map_server PNG + YAML)."""
+    import cv2
+
+    folder = root / "pano" / "scene"
+    folder.mkdir(parents=True, exist_ok=True)
+    (folder / "scene.json").write_text(json.dumps(scene.to_dict(), sort_keys=True))
+    img = np.where(navmap.blocked, 0, 254).astype(np.uint8)[::-1]  # row 0 = top (max y)
+    cv2.imwrite(str(folder / "navmap.png"), img)
+    (folder / "navmap.yaml").write_text(
+        "image: navmap.png\n"
+        f"resolution: {navmap.resolution}\n"
+        f"origin: [{navmap.origin[0]:.4f}, {navmap.origin[1]:.4f}, 0.0]\n"
+        "negate: 0\noccupied_thresh: 0.65\nfree_thresh: 0.196\nmode: trinary\n"
+        "# 0: an obstacle in the robot's height band, or no floor; 254: open floor\n")
+
+
+def write_manifest(root: Path, manifest: dict) -> None:
+    manifest = {**manifest, "files": file_hashes(root), "content_sha256": content_sha256(root)}
+    path = root / MANIFEST
+    tmp = path.with_suffix(".json.partial")
+    tmp.write_text(json.dumps(manifest, indent=2, sort_keys=True))
+    tmp.replace(path)
+
+
+def read_manifest(root: Path) -> dict | None:
+    path = root / MANIFEST
+    if not path.is_file():
+        return None
+    try:
+        return json.loads(path.read_text())
+    except json.JSONDecodeError:
+        return None

@@ -1,0 +1,201 @@
+"""A tiny build as a user meets it: stock LeRobot loading, replay, splits, reruns, bad input."""
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pyarrow.parquet as pq
+import pytest
+
+from pano_dataset.build import estimate_build
+from pano_dataset.cli import main
+from pano_dataset.config import BuildConfig, preset_values
+from pano_dataset.pose import Pose2D
+from pano_dataset.scenes import load_scene
+from pano_dataset.simulator import Action, Simulator
+
+TRAJ = "pano/house2-trajectories"
+PANO = "pano/house2-panoramas"
+
+
+def episodes(root):
+    return pq.read_table(root / "pano" / "episodes.parquet").to_pandas()
+
+
+def manifest(root):
+    return json.loads((root / "pano" / "manifest.json").read_text())
+
+
+def test_stock_loader_finds_the_roots_without_root(tiny_build):
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    ds = LeRobotDataset(TRAJ)
+    assert ds.root == tiny_build["trajectories"]
+    m = manifest(tiny_build["trajectories"])
+    assert ds.num_episodes == m["counts"]["episodes"] == 8
+    assert ds.num_frames == m["counts"]["frames"]
+    item = ds[0]
+    assert tuple(item["observation.images.rgb"].shape) == (3, 32, 32)
+    assert tuple(item["observation.depth"].shape) == (32, 32, 1)
+    assert float(item["action"].sum()) == 1.0
+    stats = ds.meta.stats
+    for key in ("observation.images.rgb", "observation.depth", "observation.state", "action"):
+        assert key in stats and "mean" in stats[key]
+    pano = LeRobotDataset(PANO)
+    assert pano.num_episodes == 4 and pano.num_frames == 32
+
+
+def test_delta_timestamps_give_four_past_frames_and_the_current(tiny_build):
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    deltas = [-0.4, -0.3, -0.2, -0.1, 0.0]
+    ds = LeRobotDataset(TRAJ, delta_timestamps={"observation.images.rgb": deltas,
+                                                "observation.state": deltas})
+    plain = LeRobotDataset(TRAJ)
+    k = 10  # frame 10 of episode 0: all five frames inside the episode
+    item = ds[k]
+    assert tuple(item["observation.images.rgb"].shape) == (5, 3, 32, 32)
+    assert not item["observation.images.rgb_is_pad"].any()
+    for j, offset in enumerate(range(-4, 1)):
+        assert (item["observation.state"][j] == plain[k + offset]["observation.state"]).all()
+    first = ds[0]  # at an episode start the history is padded, and flagged
+    assert first["observation.state_is_pad"].tolist() == [True] * 4 + [False]
+
+
+def test_every_action_replays_to_the_next_stored_pose(tiny_build):
+    table = pq.read_table(next((tiny_build["trajectories"] / "data").rglob("*.parquet")),
+                          columns=["observation.state", "action", "episode_index"]).to_pandas()
+    with Simulator(load_scene("house2"), resolution=16, renderer="tiny") as sim:
+        for _, ep in table.groupby("episode_index"):
+            states = np.stack(ep["observation.state"].to_numpy())
+            actions = np.stack(ep["action"].to_numpy()).argmax(1)
+            assert actions[-1] == Action.STOP and (actions[:-1] != Action.STOP).all()
+            for s, a, nxt in zip(states[:-1], actions[:-1], states[1:], strict=True):
+                sim.reset(Pose2D.from_array(s))
+                result = sim.step(int(a))
+                assert not result.collided
+                assert np.allclose(result.pose.as_array(), nxt, atol=1e-4)
+
+
+def test_goals_and_episode_table(tiny_build):
+    traj, pano = tiny_build["trajectories"], tiny_build["panoramas"]
+    eps, goals = episodes(traj), episodes(pano)
+    assert len(goals) == 4 and list(goals["split"]) == ["train"] * 3 + ["test"]
+    info = json.loads((traj / "meta" / "info.json").read_text())
+    n_train = int((eps["split"] == "train").sum())
+    assert info["splits"] == {"train": f"0:{n_train}", "test": f"{n_train}:{len(eps)}"}
+    test_goals = set(goals.loc[goals["split"] == "test", "goal_index"])
+    # no test goal in a train episode, in the episode table and in the frames themselves
+    assert not test_goals & set(eps.loc[eps["split"] == "train", "goal_index"])
+    frames = pq.read_table(next((traj / "data").rglob("*.parquet")),
+                           columns=["goal.index", "episode_index"]).to_pandas()
+    train_frames = frames[frames["episode_index"] < n_train]
+    assert not test_goals & set(train_frames["goal.index"].to_numpy().ravel().tolist())
+    assert (eps["end_error"] <= 0.1).all()
+    assert (eps["geodesic_length"] <= eps["path_length"] + 0.15).all()
+    assert (eps["geodesic_length"] > 0.9).all()
+    for col in ("start_x", "goal_x", "end_x", "plan_length", "retries", "num_frames"):
+        assert col in eps
+    m = manifest(traj)
+    assert m["panoramas"]["content_sha256"] == manifest(pano)["content_sha256"]
+    assert (traj / "pano" / "scene" / "navmap.yaml").exists()
+
+
+def test_panorama_views_are_45_degrees_apart(tiny_build):
+    table = pq.read_table(next((tiny_build["panoramas"] / "data").rglob("*.parquet")),
+                          columns=["observation.state", "view.index", "episode_index"]
+                          ).to_pandas()
+    ep = table[table["episode_index"] == 1]
+    yaws = np.stack(ep["observation.state"].to_numpy())[:, 2]
+    steps = np.diff(np.unwrap(yaws))
+    assert np.allclose(steps, np.pi / 4, atol=1e-5)
+    assert ep["view.index"].to_numpy().ravel().tolist() == list(range(8))
+
+
+def test_same_config_is_up_to_date(tiny_build, capsys):
+    before = (tiny_build["trajectories"] / "pano" / "manifest.json").stat().st_mtime_ns
+    assert main(["build", "--env", "house2", "--preset", "tiny"]) == 0
+    assert "up to date" in capsys.readouterr().out
+    assert (tiny_build["trajectories"] / "pano" / "manifest.json").stat().st_mtime_ns == before
+
+
+def test_other_config_is_refused_without_overwrite(tiny_build, capsys):
+    assert main(["build", "--env", "house2", "--preset", "tiny", "--seed", "3"]) == 2
+    err = capsys.readouterr().err
+    assert "--overwrite" in err and "another config" in err
+
+
+def test_build_is_deterministic_and_overwrite_replaces(tiny_build, tmp_path):
+    args = ["build", "--env", "house2", "--preset", "tiny", "--out", str(tmp_path)]
+    assert main([*args, "--workers", "1"]) == 0
+    ours, reference = manifest(tmp_path / "house2-trajectories"), manifest(
+        tiny_build["trajectories"])
+    assert ours["config_sha256"] == reference["config_sha256"]
+    assert ours["content_sha256"] == reference["content_sha256"]
+    assert main([*args, "--seed", "5", "--overwrite"]) == 0
+    assert manifest(tmp_path / "house2-trajectories")["content_sha256"] != ours["content_sha256"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["house2-panoramas",
+                                                          "house2-trajectories"]
+
+
+def test_dry_run_estimate_is_close_to_the_real_size(tiny_build, capsys):
+    scene = load_scene("house2")
+    config = BuildConfig(env="house2", scene_sha256=scene.sha256, workers=2,
+                         **preset_values("tiny", "house2"))
+    est = estimate_build(config)
+    for kind, root in tiny_build.items():
+        real = sum(p.stat().st_size for p in root.rglob("*") if p.is_file())
+        assert abs(est.bytes[kind] - real) <= 0.3 * real, (kind, est.bytes[kind], real)
+    assert est.frames["trajectories"] == manifest(tiny_build["trajectories"])["counts"]["frames"]
+    assert main(["build", "--env", "house2", "--preset", "tiny", "--dry-run",
+                 "--out", "/nonexistent/pano-dry-run"]) == 0
+    assert "estimate:" in capsys.readouterr().out
+    assert not Path("/nonexistent/pano-dry-run").exists()
+
+
+def test_interrupted_build_leaves_nothing_that_looks_finished(tmp_path):
+    args = [sys.executable, "-m", "pano_dataset.cli", "build", "--env", "house2", "--preset",
+            "tiny", "--episodes", "40", "--out", str(tmp_path), "--workers", "1"]
+    proc = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                            env={**os.environ})
+    staging = tmp_path / ".house2-trajectories.partial"
+    for _ in range(600):
+        if (staging / "data").exists():
+            break
+        if proc.poll() is not None:
+            pytest.fail("the build ended before it could be interrupted")
+        import time
+
+        time.sleep(0.05)
+    proc.kill()
+    proc.wait()
+    assert not (tmp_path / "house2-trajectories").exists()
+    assert staging.exists()
+    assert main(["build", "--env", "house2", "--preset", "tiny", "--episodes", "40", "--out",
+                 str(tmp_path)]) == 0
+    assert manifest(tmp_path / "house2-trajectories")["counts"]["episodes"] == 40
+    assert not staging.exists()
+
+
+@pytest.mark.parametrize("extra,message", [
+    (["--goals", "1"], "--goals must be an integer >= 2"),
+    (["--episodes", "0"], "--episodes must be an integer >= 1"),
+    (["--resolution", "8"], "--resolution must be an integer >= 16"),
+    (["--resolution", "5000"], "--resolution must be at most 1024"),
+    (["--seed", "-1"], "--seed must be an integer"),
+    (["--repo-prefix", "a/b"], "invalid repo prefix"),
+    (["--workers", "0"], "--workers must be a positive integer"),
+    (["--kind", "maps"], "invalid choice: 'maps'"),
+    (["--env", "house9"], "unknown env 'house9'"),
+])
+def test_bad_input_fails_before_any_work(tmp_path, extra, message):
+    args = ["build", "--env", "house2", "--preset", "tiny", "--out", str(tmp_path / "out")]
+    result = subprocess.run([sys.executable, "-m", "pano_dataset.cli", *args, *extra],
+                            capture_output=True, text=True)
+    assert result.returncode == 2
+    assert "Traceback" not in result.stderr
+    assert message in result.stderr
+    assert not (tmp_path / "out").exists()
