@@ -30,7 +30,7 @@ from .jobs import goal_set, plan_goal, render_panorama, render_trajectory, start
 from .manifest import read_manifest, write_episodes, write_manifest, write_scene
 
 PROBE_STARTS = 6  # first trajectories of 4 goals planned (not rendered) for frames/trajectory
-PROBE_FRAMES = 12  # frames rendered to estimate bytes per frame
+PROBE_FRAMES = 48  # frames rendered along them to estimate bytes per frame
 EPISODE_OVERHEAD = 13_000  # bytes of LeRobot metadata per episode (per-episode stats)
 FRAME_OVERHEAD = 80  # bytes per frame for the small columns
 ROOT_OVERHEAD = 60_000  # bytes per root: info, stats, tasks, pano/ files
@@ -89,38 +89,44 @@ def plan_kinds(config: BuildConfig) -> list[KindPlan]:
 
 def _probe(config: BuildConfig) -> tuple[float, float]:
     """(frames per trajectory, bytes per frame): the first trajectories of a few goals, drawn
-    exactly as the build draws them, planned and discretized (not executed); and a few frames
-    rendered and stored the way the dataset stores them."""
+    exactly as the build draws them, planned, discretized and executed; and frames rendered
+    along them, stored the way the dataset stores them."""
     import itertools
 
     import pyarrow as pa
     import pyarrow.parquet as pq
     from PIL import Image
 
-    from .expert import Rejections, candidates
+    from .expert import Rejections, candidates, execute
     from .planner import GoalPlanner
 
     _, navmap, sim, goals = world(config)
     per_goal = config.episodes_per_goal()
     picks = sorted({round(k * (config.goals - 1) / 3) for k in range(4)})
-    lengths = []
+    lengths, poses = [], []
     for g in picks:
         planner = GoalPlanner(navmap, (goals[g].pose.x, goals[g].pose.y), PLANNER["factor"])
         stream = candidates(navmap, planner, goals[g], starts_rng(config, g), config.robot,
                             Rejections())
-        lengths += [len(c[2]) for c in itertools.islice(stream, min(per_goal[g], PROBE_STARTS))]
+        for start, _, actions in itertools.islice(stream, min(per_goal[g], PROBE_STARTS)):
+            lengths.append(len(actions))
+            poses += execute(sim, start, actions)[0]
+    if not poses:
+        poses = [g.pose for g in goals]
     png, depth = 0, []
-    for pose in navmap.sample_poses(np.random.default_rng([config.seed, 99]), PROBE_FRAMES):
+    step = max(1, len(poses) // PROBE_FRAMES)
+    sample = poses[::step][:PROBE_FRAMES]
+    for pose in sample:
         frame = sim.render(pose)
         buf = io.BytesIO()
-        Image.fromarray(frame.rgb).save(buf, format="png")
+        Image.fromarray(frame.rgb).save(buf, format="png", compress_level=1)  # as lerobot
         png += buf.tell()
         depth.append(frame.depth[..., None].tolist())
     # lerobot stores an (H, W, 1) array as nested lists: store the probe the same way
     table = pa.table({"d": pa.array(depth, type=pa.list_(pa.list_(pa.list_(pa.uint16()))))})
     buf = io.BytesIO()
     pq.write_table(table, buf, compression="snappy", use_dictionary=True)
-    per_frame = (png + buf.tell()) / PROBE_FRAMES + FRAME_OVERHEAD
+    per_frame = (png + buf.tell()) / len(sample) + FRAME_OVERHEAD
     return (float(np.mean(lengths)) if lengths else 1.0), per_frame
 
 
@@ -170,8 +176,34 @@ def ordered_map(pool, fn, items, window: int):
         yield result
 
 
-def _build_kind(config: BuildConfig, plan: KindPlan, pool, panoramas: dict | None
-                ) -> KindResult:
+def _panorama_episodes(config: BuildConfig, pending: list):
+    """(frames, row) per goal, from render jobs submitted up front (they are small)."""
+    goals = goal_set(config, scene_and_map(config.env, config.robot)[1])
+    for goal, result in zip(goals, pending, strict=True):
+        frames = result.get()
+        yield frames, {"goal_index": goal.index, "split": goal.split, "goal_x": goal.pose.x,
+                       "goal_y": goal.pose.y, "goal_yaw": goal.pose.yaw,
+                       "num_frames": len(frames)}
+
+
+def _trajectory_episodes(config: BuildConfig, pool, planned, rejections: collections.Counter):
+    """(frames, row) per trajectory: all goals planned first, then rendered in order."""
+    from tqdm import tqdm
+
+    trajectories = []
+    for gp in tqdm(planned, total=config.goals, desc=f"{config.env}-trajectories planning",
+                   unit="goal", dynamic_ncols=True):
+        trajectories += gp.trajectories
+        rejections.update(gp.rejections)
+    render = functools.partial(render_trajectory, config)
+    for t, frames in zip(trajectories, ordered_map(pool, render, trajectories,
+                                                   4 * config.workers), strict=True):
+        yield frames, _trajectory_row(t)
+
+
+def _build_kind(config: BuildConfig, plan: KindPlan, episodes, total: int,
+                rejections: collections.Counter, panoramas: dict | None) -> KindResult:
+    """Write the (frames, row) episodes of one kind, then pano's files, then rename."""
     from tqdm import tqdm
 
     from .writer import LeRobotWriter
@@ -183,37 +215,17 @@ def _build_kind(config: BuildConfig, plan: KindPlan, pool, panoramas: dict | Non
         shutil.rmtree(staging)  # left by an interrupted build
     staging.parent.mkdir(parents=True, exist_ok=True)
     writer = LeRobotWriter(staging, config.repo_id(kind), kind, config.resolution)
-    window = 4 * config.workers
     rows: list[dict] = []
-    rejections: collections.Counter = collections.Counter()
     frames = 0
-    if kind == "panoramas":
-        goals = goal_set(config, scene_and_map(config.env, config.robot)[1])
-        bar = tqdm(total=config.goals, desc=f"{config.env}-{kind}", unit="ep", dynamic_ncols=True)
-        for goal, episode in zip(goals, ordered_map(pool, functools.partial(
-                render_panorama, config), range(config.goals), window), strict=True):
-            writer.add_episode(episode)
-            frames += len(episode)
-            rows.append({"goal_index": goal.index, "split": goal.split, "goal_x": goal.pose.x,
-                         "goal_y": goal.pose.y, "goal_yaw": goal.pose.yaw,
-                         "num_frames": len(episode)})
-            bar.update()
-        bar.close()
-    else:
-        trajectories = []
-        for gp in tqdm(pool.imap(functools.partial(plan_goal, config), range(config.goals)),
-                       total=config.goals, desc=f"{config.env}-{kind} planning", unit="goal",
-                       dynamic_ncols=True):
-            trajectories += gp.trajectories
-            rejections.update(gp.rejections)
-        bar = tqdm(total=len(trajectories), desc=f"{config.env}-{kind}", unit="ep",
-                   dynamic_ncols=True)
-        for t, episode in zip(trajectories, ordered_map(pool, functools.partial(
-                render_trajectory, config), trajectories, window), strict=True):
-            writer.add_episode(episode)
-            frames += len(episode)
-            rows.append(_trajectory_row(t))
-            bar.update()
+    bar = None
+    for episode, row in episodes:
+        if bar is None:  # after any planning bar of the producer
+            bar = tqdm(total=total, desc=f"{config.env}-{kind}", unit="ep", dynamic_ncols=True)
+        writer.add_episode(episode)
+        frames += len(episode)
+        rows.append(row)
+        bar.update()
+    if bar is not None:
         bar.close()
     n_train = sum(r["split"] == "train" for r in rows)
     assert all(r["split"] == "train" for r in rows[:n_train]), "train episodes must come first"
@@ -304,12 +316,25 @@ def build(config: BuildConfig, dry_run: bool = False, log=print) -> list[KindRes
             return []
         _log_estimate(config, est, [p.kind for p in todo], log)
         _check_disk(config, sum(est.bytes[p.kind] for p in todo))
+        # queue the small panorama renders first, then the planning: the workers plan while
+        # the writer takes the panoramas
+        kinds = {p.kind for p in todo}
+        pending = ([pool.apply_async(render_panorama, (config, g)) for g in range(config.goals)]
+                   if "panoramas" in kinds else [])
+        planned = (pool.imap(functools.partial(plan_goal, config), range(config.goals))
+                   if "trajectories" in kinds else None)
         results, panoramas = [], None
         for p in plans:
             if p.action == "up to date":
                 results.append(KindResult(p.kind, p.root, "up to date"))
+            elif p.kind == "panoramas":
+                results.append(_build_kind(config, p, _panorama_episodes(config, pending),
+                                           config.goals, collections.Counter(), None))
             else:
-                results.append(_build_kind(config, p, pool, panoramas))
+                rejections: collections.Counter = collections.Counter()
+                results.append(_build_kind(
+                    config, p, _trajectory_episodes(config, pool, planned, rejections),
+                    config.episodes, rejections, panoramas))
             if p.kind == "panoramas":
                 panoramas = panoramas_reference(p.root)
     return results

@@ -40,6 +40,8 @@ def _hash_array(h, arr) -> None:
     """Feed a pyarrow array's values (not its buffers' layout) into a hash."""
     import pyarrow as pa
 
+    if isinstance(arr.type, pa.ExtensionType):  # e.g. datasets' Array3D: hash its storage
+        arr = arr.storage
     t = arr.type
     if pa.types.is_struct(t):
         for k in range(t.num_fields):
