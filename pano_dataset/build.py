@@ -29,7 +29,8 @@ from .errors import PanoError
 from .jobs import goal_set, plan_goal, render_panorama, render_trajectory, starts_rng, world
 from .manifest import read_manifest, write_episodes, write_manifest, write_scene
 
-PROBE_STARTS = 6  # first trajectories of 4 goals planned (not rendered) for frames/trajectory
+PROBE_GOALS = 8  # goals whose first trajectories are planned to estimate frames/trajectory
+PROBE_STARTS = 6  # trajectories planned (not rendered) per probed goal
 PROBE_FRAMES = 48  # frames rendered along them to estimate bytes per frame
 EPISODE_OVERHEAD = 13_000  # bytes of LeRobot metadata per episode (per-episode stats)
 FRAME_OVERHEAD = 80  # bytes per frame for the small columns
@@ -87,36 +88,36 @@ def plan_kinds(config: BuildConfig) -> list[KindPlan]:
     return plans
 
 
-def _probe(config: BuildConfig) -> tuple[float, float]:
-    """(frames per trajectory, bytes per frame): the first trajectories of a few goals, drawn
-    exactly as the build draws them, planned, discretized and executed; and frames rendered
-    along them, stored the way the dataset stores them."""
+def _probe_goal(config: BuildConfig, g: int) -> tuple[list[int], list]:
+    """Frame counts of goal ``g``'s first trajectories, drawn exactly as the build draws them,
+    planned, discretized and executed (not rendered), and some poses along them."""
     import itertools
-
-    import pyarrow as pa
-    import pyarrow.parquet as pq
-    from PIL import Image
 
     from .expert import Rejections, candidates, execute
     from .planner import GoalPlanner
 
     _, navmap, sim, goals = world(config)
-    per_goal = config.episodes_per_goal()
-    picks = sorted({round(k * (config.goals - 1) / 3) for k in range(4)})
+    planner = GoalPlanner(navmap, (goals[g].pose.x, goals[g].pose.y), PLANNER["factor"])
+    stream = candidates(navmap, planner, goals[g], starts_rng(config, g), config.robot,
+                        Rejections())
     lengths, poses = [], []
-    for g in picks:
-        planner = GoalPlanner(navmap, (goals[g].pose.x, goals[g].pose.y), PLANNER["factor"])
-        stream = candidates(navmap, planner, goals[g], starts_rng(config, g), config.robot,
-                            Rejections())
-        for start, _, actions in itertools.islice(stream, min(per_goal[g], PROBE_STARTS)):
-            lengths.append(len(actions))
-            poses += execute(sim, start, actions)[0]
-    if not poses:
-        poses = [g.pose for g in goals]
+    for start, _, actions in itertools.islice(stream, min(config.episodes_per_goal()[g],
+                                                          PROBE_STARTS)):
+        lengths.append(len(actions))
+        visited = execute(sim, start, actions)[0]
+        poses += visited[::max(1, len(visited) // 3)][:3]
+    return lengths, poses
+
+
+def _probe_bytes(config: BuildConfig, poses: list) -> float:
+    """Bytes per frame of views at ``poses``, stored the way the dataset stores them."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+    from PIL import Image
+
+    _, _, sim, goals = world(config)
     png, depth = 0, []
-    step = max(1, len(poses) // PROBE_FRAMES)
-    sample = poses[::step][:PROBE_FRAMES]
-    for pose in sample:
+    for pose in poses or [g.pose for g in goals]:
         frame = sim.render(pose)
         buf = io.BytesIO()
         Image.fromarray(frame.rgb).save(buf, format="png", compress_level=1)  # as lerobot
@@ -126,12 +127,19 @@ def _probe(config: BuildConfig) -> tuple[float, float]:
     table = pa.table({"d": pa.array(depth, type=pa.list_(pa.list_(pa.list_(pa.uint16()))))})
     buf = io.BytesIO()
     pq.write_table(table, buf, compression="snappy", use_dictionary=True)
-    per_frame = (png + buf.tell()) / len(sample) + FRAME_OVERHEAD
-    return (float(np.mean(lengths)) if lengths else 1.0), per_frame
+    return (png + buf.tell()) / len(depth) + FRAME_OVERHEAD
 
 
 def estimate(config: BuildConfig, pool) -> Estimate:
-    per_traj, per_frame = pool.apply(_probe, (config,))
+    """Frames and bytes per kind, from the first trajectories of a few goals spread over the
+    goal set (planned in parallel) and frames rendered along them."""
+    picks = sorted({round(k * (config.goals - 1) / (PROBE_GOALS - 1))
+                    for k in range(PROBE_GOALS)})
+    probes = pool.map(functools.partial(_probe_goal, config), picks)
+    lengths = [n for ls, _ in probes for n in ls]
+    poses = [p for _, ps in probes for p in ps]
+    per_frame = pool.apply(_probe_bytes, (config, poses[:PROBE_FRAMES]))
+    per_traj = float(np.mean(lengths)) if lengths else 1.0
     frames = {"panoramas": 8 * config.goals}
     episodes = {"panoramas": config.goals}
     if config.kind == "trajectories":

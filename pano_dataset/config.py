@@ -18,7 +18,7 @@ FORMAT_VERSION = "1.0.0"  # SemVer of the datasets pano writes (docs/dataset-for
 KINDS = ("trajectories", "panoramas")
 PRESETS = ("tiny", "default", "paper")
 STARTS_PER_GOAL = 10  # presets: trajectories per goal (every goal's field serves its starts)
-PLANNER = {"factor": 2, "weight": 4.0, "falloff": 0.5}
+PLANNER = {"factor": 3, "weight": 4.0, "falloff": 0.5}  # see docs/expert-trajectories.md
 
 # the paper's trajectory counts (default: a fifth); areas have longer trajectories
 _TRAJECTORIES = {

@@ -94,7 +94,7 @@ def candidates(navmap: NavMap, planner: GoalPlanner, goal: Goal, rng: np.random.
 
 def expert_trajectories(sim: Simulator, navmap: NavMap, goal: Goal, count: int,
                         rng: np.random.Generator, rejections: Rejections | None = None,
-                        factor: int = 2) -> list[Trajectory]:
+                        factor: int = 3) -> list[Trajectory]:
     """``count`` collision-free trajectories from random starts to ``goal``, each ending
     within 0.1 m of it; one planner (two Dijkstra fields) serves them all."""
     rejections = rejections if rejections is not None else Rejections()

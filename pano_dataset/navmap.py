@@ -36,6 +36,7 @@ class NavMap:
     robot_radius: float
     margin: float
     _free_index: np.ndarray | None = field(default=None, repr=False)
+    _costmaps: dict = field(default_factory=dict, repr=False)
 
     # ------------------------------------------------------------------ construction
     @classmethod
@@ -125,7 +126,16 @@ class NavMap:
     # ------------------------------------------------------------------ planning
     def costmap(self, weight: float = 4.0, falloff: float = 0.5) -> np.ndarray:
         """Per-cell travel cost for the planner: 1 in the open, rising to ``1 + weight`` at the
-        edge of free space over ``falloff`` metres; ``inf`` where the robot may not be."""
+        edge of free space over ``falloff`` metres; ``inf`` where the robot may not be.
+        Computed once per (weight, falloff): every goal's planner shares it (read-only)."""
+        key = (weight, falloff)
+        if key not in self._costmaps:
+            cost = self._costmap(weight, falloff)
+            cost.flags.writeable = False
+            self._costmaps[key] = cost
+        return self._costmaps[key]
+
+    def _costmap(self, weight: float, falloff: float) -> np.ndarray:
         edge = self.robot_radius + self.margin
         closeness = np.clip(1.0 - (self.clearance - edge) / falloff, 0.0, 1.0)
         cost = (1.0 + weight * closeness**2).astype(np.float64)

@@ -1,7 +1,7 @@
 """Expert path planning: one Dijkstra field per goal serves every start that heads there.
 
 Two fields are grown from the goal on a coarse grid (every ``factor``-th cell of the 1 cm
-map, i.e. 2 cm by default): one over the costmap (the expert path, kept off the walls) and one
+map: 3 cm in the builds): one over the costmap (the expert path, kept off the walls) and one
 with unit costs (the geodesic for SPL, string-pulled on the 1 cm free map). Both use
 scikit-image's compiled Dijkstra. The paths' ends are the
 exact 1 cm start and goal positions. The fields are grown once per goal, over the whole map,
@@ -46,7 +46,7 @@ def resample(points: np.ndarray, spacing: float = WAYPOINT_SPACING) -> np.ndarra
 class GoalPlanner:
     """Plans from any number of starts to one goal with two shared Dijkstra fields."""
 
-    def __init__(self, navmap: NavMap, goal: tuple[float, float], factor: int = 2,
+    def __init__(self, navmap: NavMap, goal: tuple[float, float], factor: int = 3,
                  weight: float = 4.0, falloff: float = 0.5) -> None:
         self.navmap = navmap
         self.goal = (float(goal[0]), float(goal[1]))

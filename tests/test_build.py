@@ -199,3 +199,13 @@ def test_bad_input_fails_before_any_work(tmp_path, extra, message):
     assert "Traceback" not in result.stderr
     assert message in result.stderr
     assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("env", ["house1", "house17", "area2", "area1"])
+def test_tiny_build_of_every_builtin_env(env, tmp_path):
+    assert main(["build", "--env", env, "--preset", "tiny", "--out", str(tmp_path)]) == 0
+    m = manifest(tmp_path / f"{env}-trajectories")
+    assert m["counts"]["episodes"] == 8 and m["counts"]["test_episodes"] >= 1
+    eps = episodes(tmp_path / f"{env}-trajectories")
+    assert (eps["end_error"] <= 0.1).all()

@@ -5,10 +5,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-import pytest
 
-
-@pytest.mark.slow
 def test_stock_act_trains_on_the_trajectories(tiny_build, tmp_path):
     root = tiny_build["trajectories"]
     train = Path(sys.executable).with_name("lerobot-train")
