@@ -280,7 +280,11 @@ def scene_and_map(env: str, robot):
     from .scenes import load_scene
 
     scene = load_scene(env)
-    return scene, NavMap.from_scene(scene, robot)
+    navmap = NavMap.from_scene(scene, robot)
+    if navmap.free_area < 1.0:
+        raise PanoError(f"a robot of {robot.base_diameter} m diameter fits in only "
+                        f"{navmap.free_area:.2f} m² of {env}: nothing to navigate")
+    return scene, navmap
 
 
 def panoramas_reference(root: Path) -> dict:
@@ -317,6 +321,7 @@ def build(config: BuildConfig, dry_run: bool = False, log=print) -> list[KindRes
         for p in plans:
             log(f"{config.repo_id(p.kind)}: up to date at {p.root}")
         return [KindResult(p.kind, p.root, "up to date") for p in plans]
+    scene_and_map(config.env, config.robot)  # a robot that does not fit fails here, at once
     with _pool(config) as pool:
         est = estimate(config, pool)
         if dry_run:

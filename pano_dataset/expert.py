@@ -9,6 +9,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .discretizer import DiscretizeError, discretize
+from .errors import PanoError
 from .goals import Goal
 from .navmap import NavMap
 from .planner import GoalPlanner
@@ -59,8 +60,8 @@ class Rejections:
         return sum(self.reasons.values())
 
 
-class ExpertError(RuntimeError):
-    pass
+class ExpertError(PanoError):
+    """No valid trajectory to a goal: the robot barely fits the scene, or the scene is broken."""
 
 
 def execute(sim: Simulator, start: Pose2D, actions: list[Action]) -> tuple[list[Pose2D], bool]:

@@ -209,3 +209,14 @@ def test_tiny_build_of_every_builtin_env(env, tmp_path):
     assert m["counts"]["episodes"] == 8 and m["counts"]["test_episodes"] >= 1
     eps = episodes(tmp_path / f"{env}-trajectories")
     assert (eps["end_error"] <= 0.1).all()
+
+
+def test_a_robot_that_does_not_fit_is_refused(tmp_path):
+    robot = tmp_path / "wide.json"
+    robot.write_text(json.dumps({"base_diameter": 2.5}))
+    result = subprocess.run([sys.executable, "-m", "pano_dataset.cli", "build", "--env", "house2",
+                             "--preset", "tiny", "--out", str(tmp_path / "out"), "--robot",
+                             str(robot)], capture_output=True, text=True)
+    assert result.returncode == 2 and "Traceback" not in result.stderr
+    assert "fits in only" in result.stderr
+    assert not (tmp_path / "out").exists()
