@@ -50,10 +50,6 @@ class Estimate:
     bytes: dict[str, int]
     frames_per_trajectory: float
 
-    @property
-    def total_bytes(self) -> int:
-        return sum(self.bytes.values())
-
 
 @dataclass
 class KindResult:
@@ -91,8 +87,6 @@ def plan_kinds(config: BuildConfig) -> list[KindPlan]:
 def _probe_goal(config: BuildConfig, g: int) -> tuple[list[int], list]:
     """Frame counts of goal ``g``'s first trajectories, drawn exactly as the build draws them,
     planned, discretized and executed (not rendered), and some poses along them."""
-    import itertools
-
     from .expert import Rejections, candidates, execute
     from .planner import GoalPlanner
 
@@ -185,7 +179,8 @@ def ordered_map(pool, fn, items, window: int):
 
 
 def _panorama_episodes(config: BuildConfig, pending: list):
-    """(frames, row) per goal, from render jobs submitted up front (they are small)."""
+    """(frames, row) per goal, from render jobs submitted up front: 8 frames a goal, so at most
+    goals x 8 frames wait for the writer (1.8 GB for the paper preset's 700 goals at 256²)."""
     goals = goal_set(config, scene_and_map(config.env, config.robot)[1])
     for goal, result in zip(goals, pending, strict=True):
         frames = result.get()

@@ -111,7 +111,7 @@ class Simulator:
 
         obj = export_obj(scene)
         visual = p.createVisualShape(pybullet.GEOM_MESH, fileName=str(obj))
-        self._visual_body = p.createMultiBody(0, -1, visual)
+        p.createMultiBody(0, -1, visual)
         # collision geometry: one pybullet box shape per scene box, queried against the robot's
         # cylinder shape directly (bodies would be drawn by TinyRenderer, and a compound shape
         # holds at most 16 children); a numpy bounding-box test picks the candidates
