@@ -220,3 +220,19 @@ def test_a_robot_that_does_not_fit_is_refused(tmp_path):
     assert result.returncode == 2 and "Traceback" not in result.stderr
     assert "fits in only" in result.stderr
     assert not (tmp_path / "out").exists()
+
+
+def test_a_build_without_the_free_disk_refuses_to_start(tmp_path, monkeypatch):
+    import shutil as shutil_module
+
+    from pano_dataset import build as build_module
+
+    real = shutil_module.disk_usage
+    monkeypatch.setattr(build_module.shutil, "disk_usage",
+                        lambda p: real(p)._replace(free=1_000_000))
+    scene = load_scene("house2")
+    config = BuildConfig(env="house2", scene_sha256=scene.sha256, out=tmp_path, workers=1,
+                         **preset_values("tiny", "house2"))
+    with pytest.raises(build_module.PanoError, match="not enough free disk"):
+        build_module.build(config, log=lambda *_: None)
+    assert list(tmp_path.iterdir()) == []
