@@ -62,15 +62,18 @@ def _hash_array(h, arr) -> None:
 
 
 def parquet_values_sha256(paths: list[Path], h=None) -> str:
-    """Hash of the values of parquet files, column by column in name order."""
+    """Hash of the values of parquet files, row group by row group (one episode each in
+    lerobot's files, so memory stays small), column by column in name order."""
     import pyarrow.parquet as pq
 
     h = h or hashlib.sha256()
     for path in paths:
-        table = pq.read_table(path)
-        for name in sorted(table.column_names):
-            h.update(name.encode())
-            _hash_array(h, table.column(name).combine_chunks())
+        pf = pq.ParquetFile(path)
+        for k in range(pf.num_row_groups):
+            table = pf.read_row_group(k)
+            for name in sorted(table.column_names):
+                h.update(name.encode())
+                _hash_array(h, table.column(name).combine_chunks())
     return h.hexdigest()
 
 
