@@ -26,7 +26,15 @@ import numpy as np
 
 from .config import FORMAT_VERSION, PLANNER, BuildConfig, generator_info
 from .errors import PanoError
-from .jobs import goal_set, plan_goal, render_panorama, render_trajectory, starts_rng, world
+from .jobs import (
+    goal_set,
+    plan_goal,
+    render_panorama,
+    render_trajectory,
+    scene_and_map,
+    starts_rng,
+    world,
+)
 from .manifest import read_manifest, write_episodes, write_manifest, write_scene
 
 PROBE_GOALS = 8  # goals whose first trajectories are planned to estimate frames/trajectory
@@ -87,13 +95,13 @@ def plan_kinds(config: BuildConfig) -> list[KindPlan]:
 def _probe_goal(config: BuildConfig, g: int) -> tuple[list[int], list]:
     """Frame counts of goal ``g``'s first trajectories, drawn exactly as the build draws them,
     planned, discretized and executed (not rendered), and some poses along them."""
-    from .expert import Rejections, candidates, execute
+    from .expert import candidates, execute
     from .planner import GoalPlanner
 
     _, navmap, sim, goals = world(config)
     planner = GoalPlanner(navmap, (goals[g].pose.x, goals[g].pose.y), PLANNER["factor"])
     stream = candidates(navmap, planner, goals[g], starts_rng(config, g), config.robot,
-                        Rejections())
+                        collections.Counter())
     lengths, poses = [], []
     for start, _, actions in itertools.islice(stream, min(config.episodes_per_goal()[g],
                                                           PROBE_STARTS)):
@@ -266,20 +274,6 @@ def _trajectory_row(t) -> dict:
             "end_error": t.end_error, "geodesic_length": t.geodesic,
             "path_length": t.path_length, "plan_length": t.plan_length,
             "num_frames": len(t.actions), "retries": t.retries}
-
-
-@functools.lru_cache(maxsize=2)
-def scene_and_map(env: str, robot):
-    """Scene and navmap in the main process (the simulator stays in the workers)."""
-    from .navmap import NavMap
-    from .scenes import load_scene
-
-    scene = load_scene(env)
-    navmap = NavMap.from_scene(scene, robot)
-    if navmap.free_area < 1.0:
-        raise PanoError(f"a robot of {robot.base_diameter} m diameter fits in only "
-                        f"{navmap.free_area:.2f} m² of {env}: nothing to navigate")
-    return scene, navmap
 
 
 def panoramas_reference(root: Path) -> dict:

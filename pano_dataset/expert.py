@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 from collections import Counter
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -49,17 +49,6 @@ class Trajectory:
         return self.end.distance_to(self.goal.pose)
 
 
-@dataclass
-class Rejections:
-    """Why candidate trajectories were thrown away, by reason."""
-
-    reasons: Counter = field(default_factory=Counter)
-
-    @property
-    def total(self) -> int:
-        return sum(self.reasons.values())
-
-
 class ExpertError(PanoError):
     """No valid trajectory to a goal: the robot barely fits the scene, or the scene is broken."""
 
@@ -76,29 +65,29 @@ def execute(sim: Simulator, start: Pose2D, actions: list[Action]) -> tuple[list[
 
 
 def candidates(navmap: NavMap, planner: GoalPlanner, goal: Goal, rng: np.random.Generator,
-               robot, rejections: Rejections):
+               robot, rejections: Counter):
     """Endless (start, plan, actions) candidates for ``goal``: random starts at least 1 m
-    away, planned and discretized; those that cannot be are counted and skipped."""
+    away, planned and discretized; those that cannot be are counted (by reason) and skipped."""
     while True:
         start = _draw_start(navmap, goal, rng)
         (plan,) = planner.plan([(start.x, start.y)])
         if plan is None:
-            rejections.reasons["unreachable"] += 1
+            rejections["unreachable"] += 1
             continue
         try:
             actions = discretize(start, plan.waypoints, robot)
         except DiscretizeError:
-            rejections.reasons["no_stop"] += 1
+            rejections["no_stop"] += 1
             continue
         yield start, plan, actions
 
 
 def expert_trajectories(sim: Simulator, navmap: NavMap, goal: Goal, count: int,
-                        rng: np.random.Generator, rejections: Rejections | None = None,
+                        rng: np.random.Generator, rejections: Counter | None = None,
                         factor: int = 3) -> list[Trajectory]:
     """``count`` collision-free trajectories from random starts to ``goal``, each ending
     within 0.1 m of it; one planner (two Dijkstra fields) serves them all."""
-    rejections = rejections if rejections is not None else Rejections()
+    rejections = rejections if rejections is not None else Counter()
     if count == 0:
         return []
     planner = GoalPlanner(navmap, (goal.pose.x, goal.pose.y), factor=factor)
@@ -109,10 +98,10 @@ def expert_trajectories(sim: Simulator, navmap: NavMap, goal: Goal, count: int,
             start, plan, actions = next(stream)
             poses, collided = execute(sim, start, actions)
             if collided:
-                rejections.reasons["collision"] += 1
+                rejections["collision"] += 1
                 continue
             if sim.pose.distance_to(goal.pose) > END_TOLERANCE:
-                rejections.reasons["end_error"] += 1
+                rejections["end_error"] += 1
                 continue
             out.append(Trajectory(goal, poses, actions, sim.pose, plan.geodesic, plan.length,
                                   retries))

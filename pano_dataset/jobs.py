@@ -7,13 +7,15 @@ map and simulator of the current config between jobs.
 
 from __future__ import annotations
 
+import functools
 from collections import Counter
 from dataclasses import dataclass
 
 import numpy as np
 
 from .config import PLANNER, BuildConfig
-from .expert import Rejections, Trajectory, expert_trajectories
+from .errors import PanoError
+from .expert import Trajectory, expert_trajectories
 from .features import ACTION_NAMES, TASK
 from .goals import Goal, sample_goals
 from .navmap import NavMap
@@ -34,6 +36,18 @@ def goal_set(config: BuildConfig, navmap: NavMap) -> list[Goal]:
     return sample_goals(navmap, config.goals, np.random.default_rng([config.seed, _STREAM_GOALS]))
 
 
+@functools.lru_cache(maxsize=2)
+def scene_and_map(env: str, robot):
+    """The env's scene and navigation map for this robot (cached per process); a robot that
+    fits nowhere is refused here."""
+    scene = load_scene(env)
+    navmap = NavMap.from_scene(scene, robot)
+    if navmap.free_area < 1.0:
+        raise PanoError(f"a robot of {robot.base_diameter} m diameter fits in only "
+                        f"{navmap.free_area:.2f} m² of {env}: nothing to navigate")
+    return scene, navmap
+
+
 def world(config: BuildConfig) -> tuple:
     """(scene, navmap, simulator, goals) of this config in this process, built once."""
     key = (config.env, config.scene_sha256, config.robot, config.resolution, config.renderer,
@@ -41,8 +55,7 @@ def world(config: BuildConfig) -> tuple:
     if _world.get("key") != key:
         if "sim" in _world:
             _world["sim"].close()
-        scene = load_scene(config.env)
-        navmap = NavMap.from_scene(scene, config.robot)
+        scene, navmap = scene_and_map(config.env, config.robot)
         sim = Simulator(scene, config.robot, resolution=config.resolution,
                         renderer=config.renderer)
         _world.update(key=key, scene=scene, navmap=navmap, sim=sim,
@@ -61,11 +74,11 @@ class GoalPlan:
 
 def plan_goal(config: BuildConfig, g: int) -> GoalPlan:
     _, navmap, sim, goals = world(config)
-    rejections = Rejections()
+    rejections: Counter = Counter()
     trajectories = expert_trajectories(sim, navmap, goals[g], config.episodes_per_goal()[g],
                                        starts_rng(config, g), rejections,
                                        factor=PLANNER["factor"])
-    return GoalPlan(g, trajectories, Counter(rejections.reasons))
+    return GoalPlan(g, trajectories, rejections)
 
 
 def _frame(rgbd: RGBD, **values) -> dict:

@@ -15,12 +15,12 @@ import argparse
 import itertools
 import tempfile
 import time
+from collections import Counter
 from pathlib import Path
 
-from pano_dataset.build import scene_and_map
 from pano_dataset.config import PLANNER, BuildConfig, preset_values
-from pano_dataset.expert import END_TOLERANCE, Rejections, Trajectory, candidates, execute
-from pano_dataset.jobs import goal_set, render_trajectory, starts_rng, world
+from pano_dataset.expert import END_TOLERANCE, Trajectory, candidates, execute
+from pano_dataset.jobs import goal_set, render_trajectory, scene_and_map, starts_rng, world
 from pano_dataset.planner import GoalPlanner
 from pano_dataset.scenes import BUILTIN, load_scene
 from pano_dataset.writer import LeRobotWriter
@@ -38,7 +38,7 @@ def bench(env: str, goals: int, starts: int, resolution: int) -> dict:
         t0 = time.perf_counter()
         planner = GoalPlanner(navmap, (goal.pose.x, goal.pose.y), PLANNER["factor"])
         stream = candidates(navmap, planner, goal, starts_rng(config, goal.index), config.robot,
-                            Rejections())
+                            Counter())
         cands = list(itertools.islice(stream, starts))
         t["plan"] += time.perf_counter() - t0
         for start, _, actions in cands:
