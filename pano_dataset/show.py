@@ -56,7 +56,7 @@ def show_env(scene: Scene, out: Path, robot: RobotConfig | None = None, resoluti
                                    color=color, lw=0))
         label = room.name.replace("room ", "R").replace("corridor ", "C")
         ax.text((rx0 + rx1) / 2, (ry0 + ry1) / 2, label, ha="center", va="center", fontsize=7,
-                color="0.25")
+                color="0.2", bbox={"facecolor": "white", "alpha": 0.7, "lw": 0, "pad": 1})
     for d in scene.doors:
         dx, dy = (d.width / 2, 0) if d.axis == "x" else (0, d.width / 2)
         ax.plot([d.center[0] - dx, d.center[0] + dx], [d.center[1] - dy, d.center[1] + dy],
