@@ -27,7 +27,9 @@ import numpy as np
 from .config import FORMAT_VERSION, PLANNER, BuildConfig, generator_info
 from .errors import PanoError
 from .jobs import (
+    FRAME_NS,
     goal_set,
+    open_raw_log,
     plan_goal,
     render_panorama,
     render_trajectory,
@@ -43,6 +45,9 @@ PROBE_FRAMES = 48  # frames rendered along them to estimate bytes per frame
 EPISODE_OVERHEAD = 13_000  # bytes of LeRobot metadata per episode (per-episode stats)
 FRAME_OVERHEAD = 80  # bytes per frame for the small columns
 ROOT_OVERHEAD = 60_000  # bytes per root: info, stats, tasks, pano/ files
+PANORAMA_GOALS_PER_LOG = 125  # 1000 frames per panoramas MCAP file
+RAW_FRAME_OVERHEAD = 600  # bytes per frame of the small raw-log messages (pose, tf, goal...)
+RAW_FILE_OVERHEAD = 4_000  # bytes per raw log file: schemas, calibration, summary
 
 
 @dataclass
@@ -111,25 +116,32 @@ def _probe_goal(config: BuildConfig, g: int) -> tuple[list[int], list]:
     return lengths, poses
 
 
-def _probe_bytes(config: BuildConfig, poses: list) -> float:
-    """Bytes per frame of views at ``poses``, stored the way the dataset stores them."""
+def _probe_bytes(config: BuildConfig, poses: list) -> tuple[float, float, float]:
+    """Bytes per frame of views at ``poses`` stored the way the dataset stores them, bytes per
+    frame in the raw logs, and bytes per raw log file (its map)."""
     import pyarrow as pa
     import pyarrow.parquet as pq
+    import zstandard
     from PIL import Image
 
-    _, _, sim, goals = world(config)
-    png, depth = 0, []
+    _, navmap, sim, goals = world(config)
+    png, depth, raw_depth = 0, [], 0
+    zstd = zstandard.ZstdCompressor()
     for pose in poses or [g.pose for g in goals]:
         frame = sim.render(pose)
         buf = io.BytesIO()
         Image.fromarray(frame.rgb).save(buf, format="png", compress_level=1)  # as lerobot
         png += buf.tell()
         depth.append(frame.depth[..., None].tolist())
+        raw_depth += len(zstd.compress(frame.depth.tobytes()))
     # lerobot stores an (H, W, 1) array as nested lists: store the probe the same way
     table = pa.table({"d": pa.array(depth, type=pa.list_(pa.list_(pa.list_(pa.uint16()))))})
     buf = io.BytesIO()
     pq.write_table(table, buf, compression="snappy", use_dictionary=True)
-    return (png + buf.tell()) / len(depth) + FRAME_OVERHEAD
+    n = len(depth)
+    grid = len(zstd.compress(np.where(navmap.blocked[::5, ::5], 100, 0).astype(np.uint8)))
+    return ((png + buf.tell()) / n + FRAME_OVERHEAD, (png + raw_depth) / n + RAW_FRAME_OVERHEAD,
+            grid + RAW_FILE_OVERHEAD)
 
 
 def estimate(config: BuildConfig, pool) -> Estimate:
@@ -140,7 +152,7 @@ def estimate(config: BuildConfig, pool) -> Estimate:
     probes = pool.map(functools.partial(_probe_goal, config), picks)
     lengths = [n for ls, _ in probes for n in ls]
     poses = [p for _, ps in probes for p in ps]
-    per_frame = pool.apply(_probe_bytes, (config, poses[:PROBE_FRAMES]))
+    per_frame, raw_frame, raw_file = pool.apply(_probe_bytes, (config, poses[:PROBE_FRAMES]))
     per_traj = float(np.mean(lengths)) if lengths else 1.0
     frames = {"panoramas": 8 * config.goals}
     episodes = {"panoramas": config.goals}
@@ -149,6 +161,11 @@ def estimate(config: BuildConfig, pool) -> Estimate:
         episodes["trajectories"] = config.episodes
     size = {k: int(frames[k] * per_frame + episodes[k] * EPISODE_OVERHEAD + ROOT_OVERHEAD)
             for k in frames}
+    if config.raw:
+        files = {"panoramas": math.ceil(config.goals / PANORAMA_GOALS_PER_LOG),
+                 "trajectories": config.episodes}
+        for k in size:
+            size[k] += int(frames[k] * raw_frame + files[k] * raw_file)
     return Estimate(frames, size, per_traj)
 
 
@@ -186,15 +203,37 @@ def ordered_map(pool, fn, items, window: int):
         yield result
 
 
+def staging_dir(root: Path) -> Path:
+    return root.parent / f".{root.name}.partial"
+
+
 def _panorama_episodes(config: BuildConfig, pending: list):
     """(frames, row) per goal, from render jobs submitted up front: 8 frames a goal, so at most
-    goals x 8 frames wait for the writer (1.8 GB for the paper preset's 700 goals at 256²)."""
+    goals x 8 frames wait for the writer (1.8 GB for the paper preset's 700 goals at 256²).
+    With raw logs, the main process writes them, 125 goals (1000 frames) a file."""
+    from .simulator import panorama_poses
+
     goals = goal_set(config, scene_and_map(config.env, config.robot)[1])
+    raw = staging_dir(config.root("panoramas")) / "raw"
+    log = None
     for goal, result in zip(goals, pending, strict=True):
         frames = result.get()
+        if config.raw:
+            if goal.index % PANORAMA_GOALS_PER_LOG == 0:
+                if log is not None:
+                    log.close()
+                log = open_raw_log(config, raw / f"panoramas-{goal.index:06d}.mcap")
+            log.add_metadata(f"goal-{goal.index:06d}", {"index": str(goal.index),
+                                                         "split": goal.split})
+            for v, (pose, f) in enumerate(zip(panorama_poses(goal.pose), frames, strict=True)):
+                log.write_frame((8 * goal.index + v) * FRAME_NS, pose,
+                                f["observation.images.rgb"], f["observation.depth"],
+                                goal=goal.pose)
         yield frames, {"goal_index": goal.index, "split": goal.split, "goal_x": goal.pose.x,
                        "goal_y": goal.pose.y, "goal_yaw": goal.pose.yaw,
                        "num_frames": len(frames)}
+    if log is not None:
+        log.close()
 
 
 def _trajectory_episodes(config: BuildConfig, pool, planned, rejections: collections.Counter):
@@ -206,9 +245,11 @@ def _trajectory_episodes(config: BuildConfig, pool, planned, rejections: collect
                    unit="goal", dynamic_ncols=True):
         trajectories += gp.trajectories
         rejections.update(gp.rejections)
+    raw = staging_dir(config.root("trajectories")) / "raw" if config.raw else None
     render = functools.partial(render_trajectory, config)
-    for t, frames in zip(trajectories, ordered_map(pool, render, trajectories,
-                                                   4 * config.workers), strict=True):
+    jobs = [(k, t, raw) for k, t in enumerate(trajectories)]
+    for t, frames in zip(trajectories, ordered_map(pool, render, jobs, 4 * config.workers),
+                         strict=True):
         yield frames, _trajectory_row(t)
 
 
@@ -221,7 +262,7 @@ def _build_kind(config: BuildConfig, plan: KindPlan, episodes, total: int,
 
     t0 = time.time()
     kind, root = plan.kind, plan.root
-    staging = root.parent / f".{root.name}.partial"
+    staging = staging_dir(root)
     if staging.exists():
         shutil.rmtree(staging)  # left by an interrupted build
     staging.parent.mkdir(parents=True, exist_ok=True)
@@ -253,6 +294,8 @@ def _build_kind(config: BuildConfig, plan: KindPlan, episodes, total: int,
         "counts": {"goals": config.goals, "episodes": len(rows), "frames": frames,
                    "train_episodes": n_train, "test_episodes": len(rows) - n_train,
                    "rejected": sum(rejections.values()), "rejections": dict(rejections)},
+        "raw_logs": {"written": config.raw,
+                     "files": len(list((staging / "raw").glob("*.mcap")))},
     }
     if panoramas is not None:
         manifest["panoramas"] = panoramas

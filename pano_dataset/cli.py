@@ -72,7 +72,7 @@ def cmd_build(args: argparse.Namespace) -> int:
             values[key] = getattr(args, key)
     config = BuildConfig(
         env=args.env, scene_sha256=scene.sha256, kind=args.kind, seed=args.seed,
-        renderer=resolve_renderer(args.renderer), robot=_robot(args.robot),
+        renderer=resolve_renderer(args.renderer), robot=_robot(args.robot), raw=not args.no_raw,
         out=Path(args.out) if args.out else None, repo_prefix=args.repo_prefix,
         workers=(os.cpu_count() or 1) if args.workers is None else args.workers,
         overwrite=args.overwrite,
@@ -126,6 +126,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--workers", type=int, help="worker processes (default: all cores)")
     p.add_argument("--robot", help="robot config file (JSON/YAML with RobotConfig fields)")
     p.add_argument("--renderer", default="auto", help="auto | tiny | egl")
+    p.add_argument("--no-raw", action="store_true",
+                   help="skip the MCAP raw logs (raw/ in each root); only the LeRobot data")
     p.add_argument("--overwrite", action="store_true",
                    help="replace roots that hold data of another config")
     p.add_argument("--dry-run", action="store_true",

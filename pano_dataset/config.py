@@ -53,6 +53,7 @@ class BuildConfig:
     seed: int = 0
     renderer: str = "tiny"
     robot: RobotConfig = field(default_factory=RobotConfig)
+    raw: bool = True  # MCAP raw logs in raw/ beside the LeRobot data (--no-raw: False)
     # not part of the config hash
     out: Path | None = None
     repo_prefix: str = "pano"
@@ -77,6 +78,7 @@ class BuildConfig:
             "format_version": FORMAT_VERSION, "env": self.env, "scene_sha256": self.scene_sha256,
             "robot": self.robot.to_dict(), "resolution": self.resolution,
             "renderer": self.renderer, "seed": self.seed, "goals": self.goals,
+            "raw_logs": self.raw,
         }
         if kind == "panoramas":
             return {"kind": kind, **goal_set}

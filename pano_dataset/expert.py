@@ -33,6 +33,7 @@ class Trajectory:
     geodesic: float
     plan_length: float
     retries: int
+    plan: np.ndarray  # the expert's waypoints every 10 cm (for the raw logs' /nav/plan)
 
     @property
     def start(self) -> Pose2D:
@@ -104,7 +105,7 @@ def expert_trajectories(sim: Simulator, navmap: NavMap, goal: Goal, count: int,
                 rejections["end_error"] += 1
                 continue
             out.append(Trajectory(goal, poses, actions, sim.pose, plan.geodesic, plan.length,
-                                  retries))
+                                  retries, plan.waypoints[::10]))
             break
         else:
             raise ExpertError(f"goal {goal.index}: no valid trajectory in {MAX_CANDIDATES} "

@@ -8,8 +8,10 @@ map and simulator of the current config between jobs.
 from __future__ import annotations
 
 import functools
+import json
 from collections import Counter
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
@@ -19,6 +21,7 @@ from .expert import Trajectory, expert_trajectories
 from .features import ACTION_NAMES, TASK
 from .goals import Goal, sample_goals
 from .navmap import NavMap
+from .rawlog import RawLogWriter
 from .scenes import load_scene
 from .simulator import RGBD, Simulator, panorama_poses
 
@@ -89,15 +92,46 @@ def _frame(rgbd: RGBD, **values) -> dict:
 _ONE_HOT = np.eye(len(ACTION_NAMES), dtype=np.float32)
 
 
-def render_trajectory(config: BuildConfig, t: Trajectory) -> list[dict]:
-    """The LeRobot frames of a trajectory: the view before each action, and the action."""
+FRAME_NS = 100_000_000  # 10 fps of simulated time
+
+
+def raw_metadata(config: BuildConfig) -> dict[str, dict[str, str]]:
+    """MCAP metadata every raw log of this build carries."""
+    from . import __version__
+
+    return {"pano": {"env": config.env, "seed": str(config.seed), "generator": __version__,
+                     "scene_sha256": config.scene_sha256, "resolution": str(config.resolution),
+                     "robot": json.dumps(config.robot.to_dict(), sort_keys=True)}}
+
+
+def open_raw_log(config: BuildConfig, path: Path) -> RawLogWriter:
+    _, navmap, _, _ = world(config)
+    log = RawLogWriter(path, raw_metadata(config), config.resolution, config.robot.fov_deg,
+                       config.robot.camera_height)
+    log.write_map(0, navmap.blocked, navmap.origin, navmap.resolution)
+    return log
+
+
+def render_trajectory(config: BuildConfig, job: tuple[int, Trajectory, Path | None]
+                      ) -> list[dict]:
+    """The LeRobot frames of episode ``index`` (the view before each action, and the action);
+    with a raw folder, its MCAP log too."""
+    index, t, raw = job
     _, _, sim, _ = world(config)
     gi = np.array([t.goal.index], np.int64)
     goal_pose = t.goal.pose.as_array()
-    return [_frame(sim.render(pose), **{"observation.state": pose.as_array(),
-                                        "action": _ONE_HOT[int(a)], "goal.index": gi,
-                                        "goal.pose": goal_pose})
-            for pose, a in zip(t.poses, t.actions, strict=True)]
+    views = [sim.render(pose) for pose in t.poses]
+    if raw is not None:
+        with open_raw_log(config, raw / f"episode-{index:06d}.mcap") as log:
+            log.add_metadata("episode", {"index": str(index), "goal_index": str(t.goal.index),
+                                         "split": t.goal.split})
+            log.write_plan(0, t.plan)
+            for k, (pose, a, view) in enumerate(zip(t.poses, t.actions, views, strict=True)):
+                log.write_frame(k * FRAME_NS, pose, view.rgb, view.depth,
+                                ACTION_NAMES[int(a)], t.goal.pose)
+    return [_frame(view, **{"observation.state": pose.as_array(), "action": _ONE_HOT[int(a)],
+                            "goal.index": gi, "goal.pose": goal_pose})
+            for pose, a, view in zip(t.poses, t.actions, views, strict=True)]
 
 
 def render_panorama(config: BuildConfig, g: int) -> list[dict]:

@@ -94,6 +94,9 @@ def content_sha256(root: Path) -> str:
     for rel in ("meta/info.json", "meta/stats.json"):
         h.update(json.dumps(_canonical(json.loads((root / rel).read_text())),
                             sort_keys=True).encode())
+    for path in sorted(root.glob("raw/*.mcap")):  # raw logs are byte-deterministic
+        h.update(path.name.encode())
+        h.update(file_sha256(path).encode())
     files = sorted(root.glob("data/**/*.parquet")) + sorted(root.glob("meta/**/*.parquet"))
     files.append(root / EPISODES)
     return parquet_values_sha256(files, h)

@@ -187,6 +187,10 @@ class RawLogWriter:
             names = ACTION_SCHEMA["properties"]["action"]["enum"]
             self._write("action", t_ns, {"action": action, "index": names.index(action)})
 
+    def add_metadata(self, name: str, data: dict[str, str]) -> None:
+        """A metadata record (written with the summary when the file is closed)."""
+        self._metadata[name] = data
+
     # ------------------------------------------------------------------ life cycle
     def close(self) -> None:
         """Write the summary and footer, then give the file its final name."""

@@ -18,6 +18,8 @@ import time
 from collections import Counter
 from pathlib import Path
 
+import numpy as np
+
 from pano_dataset.config import PLANNER, BuildConfig, preset_values
 from pano_dataset.expert import END_TOLERANCE, Trajectory, candidates, execute
 from pano_dataset.jobs import goal_set, render_trajectory, scene_and_map, starts_rng, world
@@ -50,8 +52,8 @@ def bench(env: str, goals: int, starts: int, resolution: int) -> dict:
     episodes = []
     t0 = time.perf_counter()
     for goal, poses, actions in trajectories:
-        traj = Trajectory(goal, poses, actions, poses[-1], 0.0, 0.0, 0)
-        episodes.append(render_trajectory(config, traj))
+        traj = Trajectory(goal, poses, actions, poses[-1], 0.0, 0.0, 0, np.zeros((0, 2)))
+        episodes.append(render_trajectory(config, (0, traj, None)))
     t["render"] = time.perf_counter() - t0
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()

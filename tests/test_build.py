@@ -236,3 +236,52 @@ def test_a_build_without_the_free_disk_refuses_to_start(tmp_path, monkeypatch):
     with pytest.raises(build_module.PanoError, match="not enough free disk"):
         build_module.build(config, log=lambda *_: None)
     assert list(tmp_path.iterdir()) == []
+
+
+def test_raw_logs_beside_the_datasets_match_them_exactly(tiny_build):
+    from mcap.reader import make_reader
+
+    from pano_dataset.rawlog import read_frames
+
+    traj = tiny_build["trajectories"]
+    m = manifest(traj)
+    logs = sorted((traj / "raw").glob("*.mcap"))
+    assert m["raw_logs"] == {"written": True, "files": len(logs)} and len(logs) == 8
+    assert all(f"raw/{p.name}" in m["files"] for p in logs)
+    assert manifest(tiny_build["panoramas"])["raw_logs"]["files"] == 1
+    import io
+
+    import pyarrow as pa
+    import pyarrow.compute as pc
+    from PIL import Image
+
+    table = pq.read_table(next((traj / "data").rglob("*.parquet")),
+                          columns=["observation.images.rgb", "observation.depth",
+                                   "episode_index"])
+    table = table.filter(pc.equal(table["episode_index"], 2))
+    frames = read_frames(logs[2])
+    assert len(frames) == table.num_rows
+    pngs = table["observation.images.rgb"].combine_chunks().field("bytes").to_pylist()
+    depth = table["observation.depth"].combine_chunks()
+    if isinstance(depth.type, pa.ExtensionType):
+        depth = depth.storage
+    depth = np.asarray(depth.flatten().flatten().flatten()).reshape(len(frames), 32, 32)
+    for k, got in enumerate(frames):
+        np.testing.assert_array_equal(got["rgb"], np.asarray(Image.open(io.BytesIO(pngs[k]))))
+        np.testing.assert_array_equal(got["depth"], depth[k])  # uint16 mm on both sides
+        assert got["depth"].dtype == np.uint16
+    with open(logs[2], "rb") as f:
+        meta = {r.name: r.metadata for r in make_reader(f, validate_crcs=True).iter_metadata()}
+    eps = episodes(traj)
+    assert meta["episode"] == {"index": "2", "goal_index": str(eps["goal_index"][2]),
+                               "split": eps["split"][2]}
+    assert meta["pano"]["env"] == "house2"
+
+
+def test_no_raw_skips_the_logs(tmp_path):
+    assert main(["build", "--env", "house2", "--preset", "tiny", "--kind", "panoramas",
+                 "--no-raw", "--out", str(tmp_path)]) == 0
+    root = tmp_path / "house2-panoramas"
+    assert not (root / "raw").exists()
+    assert manifest(root)["raw_logs"] == {"written": False, "files": 0}
+    assert manifest(root)["config"]["raw_logs"] is False
