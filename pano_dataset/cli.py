@@ -84,6 +84,16 @@ def cmd_build(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_convert(args: argparse.Namespace) -> int:
+    from .config import _REPO_PREFIX
+    from .convert import convert
+
+    if not _REPO_PREFIX.match(args.repo_prefix):
+        raise PanoError(f"invalid repo prefix {args.repo_prefix!r}")
+    convert(Path(args.raw_dir), Path(args.out), args.repo_prefix, args.name)
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     from . import __version__
 
@@ -133,6 +143,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--dry-run", action="store_true",
                    help="print the estimated frames and disk size, build nothing")
     p.set_defaults(func=cmd_build)
+
+    p = sub.add_parser("convert", help="rebuild a trajectories dataset from MCAP raw logs",
+                       description="Rebuild <env>-trajectories from a folder of MCAP raw logs "
+                       "(one file per episode, the topics of docs/raw-logs.md).")
+    p.add_argument("raw_dir", metavar="RAW_DIR", help="folder of .mcap files")
+    p.add_argument("--out", required=True, help="write OUT/<env>-trajectories/")
+    p.add_argument("--name", help="dataset name (default: the env recorded in the logs)")
+    p.add_argument("--repo-prefix", default="pano", help="namespace of the repo id")
+    p.set_defaults(func=cmd_convert)
     return parser
 
 

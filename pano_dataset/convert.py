@@ -1,0 +1,146 @@
+"""``pano-dataset convert``: MCAP raw logs (one file per episode) -> a trajectories dataset.
+
+Works from the logs alone: pano's own logs give back their build's data columns exactly, and a
+real robot's recordings with the same topics (docs/raw-logs.md) become a dataset the same way.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import shutil
+import struct
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .errors import PanoError
+from .features import ACTION_NAMES, TASK
+from .pose import Pose2D
+from .rawlog import TOPICS
+
+REQUIRED = ("rgb", "depth", "pose", "action")
+
+
+@dataclass
+class Episode:
+    path: Path
+    index: int
+    goal_index: int
+    split: str
+    env: str
+    frames: list[dict]
+    goal: Pose2D
+
+
+def _readable(path: Path) -> str:
+    """How far a sequential read of a broken file gets: complete messages and frames."""
+    from mcap.records import Message
+    from mcap.stream_reader import StreamReader
+
+    messages, frames = 0, set()
+    try:
+        with open(path, "rb") as f:
+            for record in StreamReader(f, validate_crcs=True).records:
+                if isinstance(record, Message):
+                    messages += 1
+                    frames.add(record.log_time)
+    except Exception:  # noqa: BLE001 - the point is to stop where the file breaks
+        pass
+    return f"{messages} complete messages ({len(frames)} frames) before the break"
+
+
+def read_episode(path: Path) -> Episode:
+    """One episode from a raw log; a broken file or a missing topic is a ``PanoError``."""
+    import zstandard
+    from mcap.exceptions import McapError
+    from mcap.reader import make_reader
+    from mcap_protobuf.decoder import DecoderFactory
+
+    from .rawlog import read_frames
+
+    try:
+        with open(path, "rb") as f:
+            if f.read(8) != b"\x89MCAP0\r\n":
+                raise PanoError(f"{path}: not an MCAP file")
+            f.seek(0)
+            reader = make_reader(f, decoder_factories=[DecoderFactory()], validate_crcs=True)
+            summary = reader.get_summary()
+            if summary is None:
+                raise PanoError(f"{path}: unfinished MCAP (no summary section); "
+                                f"{_readable(path)}")
+            topics = {c.topic for c in summary.channels.values()}
+            missing = [TOPICS[k] for k in REQUIRED if TOPICS[k] not in topics]
+            if missing:
+                raise PanoError(f"{path}: missing required topic(s) {', '.join(missing)}")
+            meta = {m.name: m.metadata for m in reader.iter_metadata()}
+            goal = None
+            for _, _, _, decoded in reader.iter_decoded_messages(topics=[TOPICS["goal"]]):
+                q = decoded.pose.orientation
+                goal = Pose2D(decoded.pose.position.x, decoded.pose.position.y,
+                              2 * math.atan2(q.z, q.w))
+        frames = read_frames(path)
+    except PanoError:
+        raise
+    except (McapError, OSError, ValueError, EOFError, struct.error,
+            zstandard.ZstdError) as exc:  # truncated or corrupt
+        raise PanoError(f"{path}: truncated or corrupt MCAP ({exc.__class__.__name__}); "
+                        f"{_readable(path)}") from None
+    incomplete = [f["log_time"] for f in frames if not {"rgb", "depth", "pose", "action"} <= set(f)]
+    if incomplete:
+        raise PanoError(f"{path}: {len(incomplete)} frame(s) lack an image, depth, pose or "
+                        f"action (first at log time {incomplete[0]} ns)")
+    episode = meta.get("episode", {})
+    pano = meta.get("pano", {})
+    return Episode(path, int(episode.get("index", -1)), int(episode.get("goal_index", -1)),
+                   episode.get("split", "train"), pano.get("env", path.parent.name), frames,
+                   goal or frames[-1]["pose"])
+
+
+def convert(raw_dir: Path, out: Path, repo_prefix: str = "pano", name: str | None = None,
+            log=print) -> Path:
+    """Rebuild ``<env>-trajectories`` under ``out`` from the ``*.mcap`` files of ``raw_dir``."""
+    from .writer import LeRobotWriter
+
+    raw_dir = Path(raw_dir)
+    if not raw_dir.is_dir():
+        raise PanoError(f"{raw_dir}: no such folder")
+    paths = sorted(raw_dir.glob("*.mcap"))
+    if not paths:
+        raise PanoError(f"{raw_dir}: no .mcap files")
+    episodes = [read_episode(p) for p in paths]  # every file checked before writing anything
+    episodes.sort(key=lambda e: (e.split != "train", e.index, e.path.name))
+    sizes = {e.frames[0]["rgb"].shape for e in episodes}
+    if len(sizes) != 1 or next(iter(sizes))[0] != next(iter(sizes))[1]:
+        raise PanoError(f"{raw_dir}: images must be square and of one size, got {sorted(sizes)}")
+    resolution = next(iter(sizes))[0]
+    env = name or episodes[0].env
+    root = Path(out) / f"{env}-trajectories"
+    if root.exists():
+        raise PanoError(f"{root} exists; remove it or choose another --out")
+    staging = root.parent / f".{root.name}.partial"
+    if staging.exists():
+        shutil.rmtree(staging)
+    staging.parent.mkdir(parents=True, exist_ok=True)
+    writer = LeRobotWriter(staging, f"{repo_prefix}/{env}-trajectories", "trajectories",
+                           resolution)
+    eye = np.eye(len(ACTION_NAMES), dtype=np.float32)
+    for e in episodes:
+        gi = np.array([e.goal_index], np.int64)
+        goal = e.goal.as_array()
+        writer.add_episode([{
+            "observation.images.rgb": f["rgb"], "observation.depth": f["depth"][..., None],
+            "observation.state": f["pose"].as_array(),
+            "action": eye[ACTION_NAMES.index(f["action"])], "goal.index": gi,
+            "goal.pose": goal, "task": TASK}
+            for f in e.frames])
+    n_train = sum(e.split == "train" for e in episodes)
+    writer.finalize(n_train)
+    (staging / "pano").mkdir(exist_ok=True)
+    (staging / "pano" / "converted_from.json").write_text(json.dumps(
+        {"raw_dir": str(raw_dir.resolve()), "files": [p.name for p in paths]}, indent=2))
+    staging.rename(root)
+    log(f"{repo_prefix}/{env}-trajectories: {len(episodes)} episodes, "
+        f"{sum(len(e.frames) for e in episodes):,} frames from {len(paths)} files at {root}")
+    return root
