@@ -30,8 +30,8 @@ class Episode:
     goal_index: int
     split: str
     env: str
-    frames: list[dict]
-    goal: Pose2D
+    frames: list[dict]  # empty when read without frames
+    goal: Pose2D | None
 
 
 def _readable(path: Path) -> str:
@@ -51,8 +51,9 @@ def _readable(path: Path) -> str:
     return f"{messages} complete messages ({len(frames)} frames) before the break"
 
 
-def read_episode(path: Path) -> Episode:
-    """One episode from a raw log; a broken file or a missing topic is a ``PanoError``."""
+def read_episode(path: Path, with_frames: bool = True) -> Episode:
+    """One episode from a raw log (``with_frames=False``: its metadata and goal only); a broken
+    file or a missing topic is a ``PanoError``."""
     import zstandard
     from mcap.exceptions import McapError
     from mcap.reader import make_reader
@@ -80,7 +81,7 @@ def read_episode(path: Path) -> Episode:
                 q = decoded.pose.orientation
                 goal = Pose2D(decoded.pose.position.x, decoded.pose.position.y,
                               2 * math.atan2(q.z, q.w))
-        frames = read_frames(path)
+        frames = read_frames(path) if with_frames else []
     except PanoError:
         raise
     except (McapError, OSError, ValueError, EOFError, struct.error,
@@ -95,7 +96,7 @@ def read_episode(path: Path) -> Episode:
     pano = meta.get("pano", {})
     return Episode(path, int(episode.get("index", -1)), int(episode.get("goal_index", -1)),
                    episode.get("split", "train"), pano.get("env", path.parent.name), frames,
-                   goal or frames[-1]["pose"])
+                   goal or (frames[-1]["pose"] if frames else None))
 
 
 def convert(raw_dir: Path, out: Path, repo_prefix: str = "pano", name: str | None = None,
@@ -109,12 +110,14 @@ def convert(raw_dir: Path, out: Path, repo_prefix: str = "pano", name: str | Non
     paths = sorted(raw_dir.glob("*.mcap"))
     if not paths:
         raise PanoError(f"{raw_dir}: no .mcap files")
-    episodes = [read_episode(p) for p in paths]  # every file checked before writing anything
+    # every file's summary, topics and metadata are checked before anything is written; the
+    # frames are then read one episode at a time (a build's logs do not fit in memory)
+    episodes = [read_episode(p, with_frames=False) for p in paths]
     episodes.sort(key=lambda e: (e.split != "train", e.index, e.path.name))
-    sizes = {e.frames[0]["rgb"].shape for e in episodes}
-    if len(sizes) != 1 or next(iter(sizes))[0] != next(iter(sizes))[1]:
-        raise PanoError(f"{raw_dir}: images must be square and of one size, got {sorted(sizes)}")
-    resolution = next(iter(sizes))[0]
+    first = read_episode(episodes[0].path)
+    shape = first.frames[0]["rgb"].shape
+    if shape[0] != shape[1]:
+        raise PanoError(f"{first.path}: images must be square, got {shape[1]}x{shape[0]}")
     env = name or episodes[0].env
     root = Path(out) / f"{env}-trajectories"
     if root.exists():
@@ -123,24 +126,31 @@ def convert(raw_dir: Path, out: Path, repo_prefix: str = "pano", name: str | Non
     if staging.exists():
         shutil.rmtree(staging)
     staging.parent.mkdir(parents=True, exist_ok=True)
-    writer = LeRobotWriter(staging, f"{repo_prefix}/{env}-trajectories", "trajectories",
-                           resolution)
     eye = np.eye(len(ACTION_NAMES), dtype=np.float32)
-    for e in episodes:
-        gi = np.array([e.goal_index], np.int64)
-        goal = e.goal.as_array()
-        writer.add_episode([{
-            "observation.images.rgb": f["rgb"], "observation.depth": f["depth"][..., None],
-            "observation.state": f["pose"].as_array(),
-            "action": eye[ACTION_NAMES.index(f["action"])], "goal.index": gi,
-            "goal.pose": goal, "task": TASK}
-            for f in e.frames])
-    n_train = sum(e.split == "train" for e in episodes)
-    writer.finalize(n_train)
+    frames = 0
+    try:
+        writer = LeRobotWriter(staging, f"{repo_prefix}/{env}-trajectories", "trajectories",
+                               shape[0])
+        for header in episodes:
+            e = first if header.path == first.path else read_episode(header.path)
+            if e.frames[0]["rgb"].shape != shape:
+                raise PanoError(f"{e.path}: images of {e.frames[0]['rgb'].shape[:2]}, the "
+                                f"other files' are {shape[:2]}")
+            gi = np.array([e.goal_index], np.int64)
+            writer.add_episode([{
+                "observation.images.rgb": f["rgb"], "observation.depth": f["depth"][..., None],
+                "observation.state": f["pose"].as_array(),
+                "action": eye[ACTION_NAMES.index(f["action"])], "goal.index": gi,
+                "goal.pose": e.goal.as_array(), "task": TASK} for f in e.frames])
+            frames += len(e.frames)
+        writer.finalize(sum(e.split == "train" for e in episodes))
+    except BaseException:
+        shutil.rmtree(staging, ignore_errors=True)  # nothing half-written is left behind
+        raise
     (staging / "pano").mkdir(exist_ok=True)
     (staging / "pano" / "converted_from.json").write_text(json.dumps(
         {"raw_dir": str(raw_dir.resolve()), "files": [p.name for p in paths]}, indent=2))
     staging.rename(root)
-    log(f"{repo_prefix}/{env}-trajectories: {len(episodes)} episodes, "
-        f"{sum(len(e.frames) for e in episodes):,} frames from {len(paths)} files at {root}")
+    log(f"{repo_prefix}/{env}-trajectories: {len(episodes)} episodes, {frames:,} frames from "
+        f"{len(paths)} files at {root}")
     return root
