@@ -105,7 +105,8 @@ def raw_metadata(config: BuildConfig) -> dict[str, dict[str, str]]:
 
 
 def open_raw_log(config: BuildConfig, path: Path) -> RawLogWriter:
-    _, navmap, _, _ = world(config)
+    """A raw log with this build's metadata and, once, its map (no simulator needed)."""
+    _, navmap = scene_and_map(config.env, config.robot)
     log = RawLogWriter(path, raw_metadata(config), config.resolution, config.robot.fov_deg,
                        config.robot.camera_height)
     log.write_map(0, navmap.blocked, navmap.origin, navmap.resolution)
