@@ -26,8 +26,8 @@ import numpy as np
 
 from .config import FORMAT_VERSION, PLANNER, BuildConfig, generator_info
 from .errors import PanoError
+from .features import FRAME_NS
 from .jobs import (
-    FRAME_NS,
     goal_set,
     open_raw_log,
     plan_goal,

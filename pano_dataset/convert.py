@@ -13,10 +13,8 @@ import struct
 from dataclasses import dataclass
 from pathlib import Path
 
-import numpy as np
-
 from .errors import PanoError
-from .features import ACTION_NAMES, TASK
+from .features import ACTION_NAMES, trajectory_frame
 from .pose import Pose2D
 from .rawlog import TOPICS
 
@@ -126,7 +124,6 @@ def convert(raw_dir: Path, out: Path, repo_prefix: str = "pano", name: str | Non
     if staging.exists():
         shutil.rmtree(staging)
     staging.parent.mkdir(parents=True, exist_ok=True)
-    eye = np.eye(len(ACTION_NAMES), dtype=np.float32)
     frames = 0
     try:
         writer = LeRobotWriter(staging, f"{repo_prefix}/{env}-trajectories", "trajectories",
@@ -136,12 +133,9 @@ def convert(raw_dir: Path, out: Path, repo_prefix: str = "pano", name: str | Non
             if e.frames[0]["rgb"].shape != shape:
                 raise PanoError(f"{e.path}: images of {e.frames[0]['rgb'].shape[:2]}, the "
                                 f"other files' are {shape[:2]}")
-            gi = np.array([e.goal_index], np.int64)
-            writer.add_episode([{
-                "observation.images.rgb": f["rgb"], "observation.depth": f["depth"][..., None],
-                "observation.state": f["pose"].as_array(),
-                "action": eye[ACTION_NAMES.index(f["action"])], "goal.index": gi,
-                "goal.pose": e.goal.as_array(), "task": TASK} for f in e.frames])
+            writer.add_episode([trajectory_frame(f["rgb"], f["depth"], f["pose"],
+                                                 ACTION_NAMES.index(f["action"]),
+                                                 e.goal_index, e.goal) for f in e.frames])
             frames += len(e.frames)
         writer.finalize(sum(e.split == "train" for e in episodes))
     except BaseException:

@@ -5,7 +5,10 @@ See docs/dataset-format.md for units and frames.
 
 from __future__ import annotations
 
+import numpy as np
+
 FPS = 10  # trajectories: one frame per action at 10 actions per second of simulated time
+FRAME_NS = 1_000_000_000 // FPS  # simulated nanoseconds per frame (raw-log log times)
 TASK = "navigate to the goal shown by the panorama"
 ACTION_NAMES = ["forward", "left", "right", "stop"]
 POSE_NAMES = ["x", "y", "yaw"]
@@ -23,6 +26,24 @@ def _depth(resolution: int) -> dict:
 
 def _vector(dtype: str, names: list[str]) -> dict:
     return {"dtype": dtype, "shape": (len(names),), "names": names}
+
+
+_ONE_HOT = np.eye(len(ACTION_NAMES), dtype=np.float32)
+
+
+def frame(rgb: np.ndarray, depth: np.ndarray, pose, **values) -> dict:
+    """A LeRobot frame: the view (depth uint16 mm, (H, W)), the pose it was taken at, the
+    kind's other features and the task."""
+    return {"observation.images.rgb": rgb, "observation.depth": depth[..., None],
+            "observation.state": pose.as_array(), **values, "task": TASK}
+
+
+def trajectory_frame(rgb: np.ndarray, depth: np.ndarray, pose, action: int, goal_index: int,
+                     goal_pose) -> dict:
+    """A ``trajectories`` frame: the view at ``pose`` and the action taken there (one-hot)."""
+    return frame(rgb, depth, pose, **{"action": _ONE_HOT[action],
+                                      "goal.index": np.array([goal_index], np.int64),
+                                      "goal.pose": goal_pose.as_array()})
 
 
 def features(kind: str, resolution: int) -> dict:

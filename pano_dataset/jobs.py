@@ -18,12 +18,12 @@ import numpy as np
 from .config import PLANNER, BuildConfig
 from .errors import PanoError
 from .expert import Trajectory, expert_trajectories
-from .features import ACTION_NAMES, TASK
+from .features import ACTION_NAMES, FRAME_NS, frame, trajectory_frame
 from .goals import Goal, sample_goals
 from .navmap import NavMap
 from .rawlog import RawLogWriter
 from .scenes import load_scene
-from .simulator import RGBD, Simulator, panorama_poses
+from .simulator import Simulator, panorama_poses
 
 _STREAM_GOALS, _STREAM_STARTS = 1, 2  # seed streams: np.random.default_rng([seed, stream, ...])
 _world: dict = {}
@@ -84,17 +84,6 @@ def plan_goal(config: BuildConfig, g: int) -> GoalPlan:
     return GoalPlan(g, trajectories, rejections)
 
 
-def _frame(rgbd: RGBD, **values) -> dict:
-    return {"observation.images.rgb": rgbd.rgb,
-            "observation.depth": rgbd.depth[..., None], **values, "task": TASK}
-
-
-_ONE_HOT = np.eye(len(ACTION_NAMES), dtype=np.float32)
-
-
-FRAME_NS = 100_000_000  # 10 fps of simulated time
-
-
 def raw_metadata(config: BuildConfig) -> dict[str, dict[str, str]]:
     """MCAP metadata every raw log of this build carries."""
     from . import __version__
@@ -119,8 +108,6 @@ def render_trajectory(config: BuildConfig, job: tuple[int, Trajectory, Path | No
     with a raw folder, its MCAP log too."""
     index, t, raw = job
     _, _, sim, _ = world(config)
-    gi = np.array([t.goal.index], np.int64)
-    goal_pose = t.goal.pose.as_array()
     views = [sim.render(pose) for pose in t.poses]
     if raw is not None:
         with open_raw_log(config, raw / f"episode-{index:06d}.mcap") as log:
@@ -130,8 +117,7 @@ def render_trajectory(config: BuildConfig, job: tuple[int, Trajectory, Path | No
             for k, (pose, a, view) in enumerate(zip(t.poses, t.actions, views, strict=True)):
                 log.write_frame(k * FRAME_NS, pose, view.rgb, view.depth,
                                 ACTION_NAMES[int(a)], t.goal.pose)
-    return [_frame(view, **{"observation.state": pose.as_array(), "action": _ONE_HOT[int(a)],
-                            "goal.index": gi, "goal.pose": goal_pose})
+    return [trajectory_frame(view.rgb, view.depth, pose, int(a), t.goal.index, t.goal.pose)
             for pose, a, view in zip(t.poses, t.actions, views, strict=True)]
 
 
@@ -139,6 +125,7 @@ def render_panorama(config: BuildConfig, g: int) -> list[dict]:
     """The 8 LeRobot frames of goal ``g``'s panorama (view 0 at the goal's heading)."""
     _, _, sim, goals = world(config)
     gi = np.array([g], np.int64)
-    return [_frame(sim.render(pose), **{"observation.state": pose.as_array(), "goal.index": gi,
-                                        "view.index": np.array([v], np.int64)})
-            for v, pose in enumerate(panorama_poses(goals[g].pose))]
+    views = [(pose, sim.render(pose)) for pose in panorama_poses(goals[g].pose)]
+    return [frame(view.rgb, view.depth, pose, **{"goal.index": gi,
+                                                 "view.index": np.array([v], np.int64)})
+            for v, (pose, view) in enumerate(views)]

@@ -16,13 +16,11 @@ from pathlib import Path
 import numpy as np
 
 from pano_dataset.convert import convert
-from pano_dataset.features import ACTION_NAMES
+from pano_dataset.features import ACTION_NAMES, FRAME_NS
 from pano_dataset.navmap import NavMap
 from pano_dataset.rawlog import RawLogWriter
 from pano_dataset.scenes import load_scene
 from pano_dataset.simulator import Action, Simulator
-
-FRAME_NS = 100_000_000  # 10 Hz
 
 
 def record(out: Path, steps: int = 60, resolution: int = 64) -> Path:
