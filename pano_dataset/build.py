@@ -1,24 +1,24 @@
 """``pano-dataset build``: goal panoramas and expert trajectories as LeRobot datasets.
 
-A process pool plans each goal's trajectories (one job per goal), then renders episodes; the
-main process writes them in goal order with lerobot's own writer, so the result does not
-depend on the number of workers. A kind is written into a staging folder beside its root
-(``.<env>-<kind>.partial``); pano's files and the manifest come last, and only then is it
-renamed to the root. A root therefore exists only when finished: an interrupted build leaves
-the staging folder, which the next run removes before building again.
+Each kind is split into shards (``shards.py``: ranges of goals, each with its own data file
+and raw logs). The executor's workers plan every goal, then render and write each shard and
+its record; the main process only submits work and, once a kind's shards are all in, writes
+its ``meta/``, pano's files and the manifest (last) and renames the staging folder
+(``.<env>-<kind>.partial``) to the root. The shard layout depends on the config alone, so the
+result does not depend on the number of workers. A root exists only when finished; an
+interrupted build leaves the staging folder, from whose finished shards the next run of the
+same command resumes (``staging.py``).
 """
 
 from __future__ import annotations
 
 import collections
-import functools
 import io
 import itertools
 import math
-import multiprocessing as mp
-import os
 import shutil
 import time
+from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -26,18 +26,11 @@ import numpy as np
 
 from .config import FORMAT_VERSION, PLANNER, BuildConfig, generator_info
 from .errors import PanoError
-from .features import FRAME_NS
-from .jobs import (
-    goal_set,
-    open_raw_log,
-    plan_goal,
-    render_panorama,
-    render_trajectory,
-    scene_and_map,
-    starts_rng,
-    world,
-)
+from .executor import Executor, LocalExecutor
+from .jobs import panorama_shard, plan_goal, scene_and_map, starts_rng, trajectory_shard, world
 from .manifest import read_manifest, write_episodes, write_manifest, write_scene
+from .shards import Shard, goal_ranges, layout
+from .staging import finish, locked, open_staging
 
 PROBE_GOALS = 8  # goals whose first trajectories are planned to estimate frames/trajectory
 PROBE_STARTS = 6  # trajectories planned (not rendered) per probed goal
@@ -45,7 +38,6 @@ PROBE_FRAMES = 48  # frames rendered along them to estimate bytes per frame
 EPISODE_OVERHEAD = 13_000  # bytes of LeRobot metadata per episode (per-episode stats)
 FRAME_OVERHEAD = 80  # bytes per frame for the small columns
 ROOT_OVERHEAD = 60_000  # bytes per root: info, stats, tasks, pano/ files
-PANORAMA_GOALS_PER_LOG = 125  # 1000 frames per panoramas MCAP file
 RAW_FRAME_OVERHEAD = 600  # bytes per frame of the small raw-log messages (pose, tf, goal...)
 RAW_FILE_OVERHEAD = 4_000  # bytes per raw log file: schemas, calibration, summary
 
@@ -144,15 +136,16 @@ def _probe_bytes(config: BuildConfig, poses: list) -> tuple[float, float, float]
             grid + RAW_FILE_OVERHEAD)
 
 
-def estimate(config: BuildConfig, pool) -> Estimate:
+def estimate(config: BuildConfig, ex: Executor) -> Estimate:
     """Frames and bytes per kind, from the first trajectories of a few goals spread over the
     goal set (planned in parallel) and frames rendered along them."""
     picks = sorted({round(k * (config.goals - 1) / (PROBE_GOALS - 1))
                     for k in range(PROBE_GOALS)})
-    probes = pool.map(functools.partial(_probe_goal, config), picks)
+    probes = [f.result() for f in [ex.submit(_probe_goal, config, g) for g in picks]]
     lengths = [n for ls, _ in probes for n in ls]
     poses = [p for _, ps in probes for p in ps]
-    per_frame, raw_frame, raw_file = pool.apply(_probe_bytes, (config, poses[:PROBE_FRAMES]))
+    per_frame, raw_frame, raw_file = ex.submit(_probe_bytes, config,
+                                               poses[:PROBE_FRAMES]).result()
     per_traj = float(np.mean(lengths)) if lengths else 1.0
     frames = {"panoramas": 8 * config.goals}
     episodes = {"panoramas": config.goals}
@@ -162,7 +155,7 @@ def estimate(config: BuildConfig, pool) -> Estimate:
     size = {k: int(frames[k] * per_frame + episodes[k] * EPISODE_OVERHEAD + ROOT_OVERHEAD)
             for k in frames}
     if config.raw:
-        files = {"panoramas": math.ceil(config.goals / PANORAMA_GOALS_PER_LOG),
+        files = {"panoramas": len(goal_ranges("panoramas", config.goals)),
                  "trajectories": config.episodes}
         for k in size:
             size[k] += int(frames[k] * raw_frame + files[k] * raw_file)
@@ -191,101 +184,34 @@ def dir_size(root: Path) -> int:
     return sum(p.stat().st_size for p in root.rglob("*") if p.is_file())
 
 
-def ordered_map(pool, fn, items, window: int):
-    """``pool`` results of ``fn`` over ``items`` in order, with at most ``window`` in flight (the
-    writer is slower than the renderers: unbounded read-ahead would only fill memory)."""
-    items = iter(items)
-    pending = collections.deque(pool.apply_async(fn, (x,)) for x in itertools.islice(items, window))
-    while pending:
-        result = pending.popleft().get()
-        for x in itertools.islice(items, 1):
-            pending.append(pool.apply_async(fn, (x,)))
-        yield result
+def _kind_rows(records: dict[int, dict]) -> tuple[list, list, dict, collections.Counter]:
+    """Episode records, episode rows, file digests and rejections of finished shards, in
+    shard order."""
+    episodes, rows, files, rejections = [], [], {}, collections.Counter()
+    for n in sorted(records):
+        r = records[n]
+        episodes += r["episodes"]
+        rows += r["rows"]
+        files.update(r["files"])
+        rejections.update(r["rejections"])
+    return episodes, rows, files, rejections
 
 
-def staging_dir(root: Path) -> Path:
-    return root.parent / f".{root.name}.partial"
+def _assemble(config: BuildConfig, plan: KindPlan, staging: Path, records: dict[int, dict],
+              seconds: float, panoramas: dict | None) -> KindResult:
+    """Write a kind's metadata and pano's files from its shards' records, then the manifest
+    (last), and make the staging folder the root."""
+    from .writer import write_meta
 
-
-def _panorama_episodes(config: BuildConfig, pending: list):
-    """(frames, row) per goal, from render jobs submitted up front: 8 frames a goal, so at most
-    goals x 8 frames wait for the writer (1.8 GB for the paper preset's 700 goals at 256²).
-    With raw logs, the main process writes them, 125 goals (1000 frames) a file."""
-    from .simulator import panorama_poses
-
-    goals = goal_set(config, scene_and_map(config.env, config.robot)[1])
-    raw = staging_dir(config.root("panoramas")) / "raw"
-    log = None
-    for goal, result in zip(goals, pending, strict=True):
-        frames = result.get()
-        if config.raw:
-            if goal.index % PANORAMA_GOALS_PER_LOG == 0:
-                if log is not None:
-                    log.close()
-                log = open_raw_log(config, raw / f"panoramas-{goal.index:06d}.mcap")
-            log.add_metadata(f"goal-{goal.index:06d}", {"index": str(goal.index),
-                                                         "split": goal.split})
-            for v, (pose, f) in enumerate(zip(panorama_poses(goal.pose), frames, strict=True)):
-                log.write_frame((8 * goal.index + v) * FRAME_NS, pose,
-                                f["observation.images.rgb"], f["observation.depth"],
-                                goal=goal.pose)
-        yield frames, {"goal_index": goal.index, "split": goal.split, "goal_x": goal.pose.x,
-                       "goal_y": goal.pose.y, "goal_yaw": goal.pose.yaw,
-                       "num_frames": len(frames)}
-    if log is not None:
-        log.close()
-
-
-def _trajectory_episodes(config: BuildConfig, pool, planned, rejections: collections.Counter):
-    """(frames, row) per trajectory: all goals planned first, then rendered in order."""
-    from tqdm import tqdm
-
-    trajectories = []
-    for gp in tqdm(planned, total=config.goals, desc=f"{config.env}-trajectories planning",
-                   unit="goal", dynamic_ncols=True):
-        trajectories += gp.trajectories
-        rejections.update(gp.rejections)
-    raw = staging_dir(config.root("trajectories")) / "raw" if config.raw else None
-    render = functools.partial(render_trajectory, config)
-    jobs = [(k, t, raw) for k, t in enumerate(trajectories)]
-    for t, frames in zip(trajectories, ordered_map(pool, render, jobs, 4 * config.workers),
-                         strict=True):
-        yield frames, _trajectory_row(t)
-
-
-def _build_kind(config: BuildConfig, plan: KindPlan, episodes, total: int,
-                rejections: collections.Counter, panoramas: dict | None) -> KindResult:
-    """Write the (frames, row) episodes of one kind, then pano's files, then rename."""
-    from tqdm import tqdm
-
-    from .writer import LeRobotWriter
-
-    t0 = time.time()
     kind, root = plan.kind, plan.root
-    staging = staging_dir(root)
-    if staging.exists():
-        shutil.rmtree(staging)  # left by an interrupted build
-    staging.parent.mkdir(parents=True, exist_ok=True)
-    writer = LeRobotWriter(staging, config.repo_id(kind), kind, config.resolution)
-    rows: list[dict] = []
-    frames = 0
-    bar = None
-    for episode, row in episodes:
-        if bar is None:  # after any planning bar of the producer
-            bar = tqdm(total=total, desc=f"{config.env}-{kind}", unit="ep", dynamic_ncols=True)
-        writer.add_episode(episode)
-        frames += len(episode)
-        rows.append(row)
-        bar.update()
-    if bar is not None:
-        bar.close()
+    episodes, rows, files, rejections = _kind_rows(records)
     n_train = sum(r["split"] == "train" for r in rows)
     assert all(r["split"] == "train" for r in rows[:n_train]), "train episodes must come first"
-    writer.finalize(n_train)
-
+    write_meta(staging, config.repo_id(kind), kind, config.resolution, episodes, n_train)
     scene, navmap = scene_and_map(config.env, config.robot)
     write_episodes(staging, rows)
     write_scene(staging, scene, navmap)
+    frames = sum(e["length"] for e in episodes)
     manifest = {
         "dataset_version": FORMAT_VERSION, "kind": kind, "env": config.env,
         "repo_id": config.repo_id(kind), "generator": generator_info(),
@@ -294,29 +220,98 @@ def _build_kind(config: BuildConfig, plan: KindPlan, episodes, total: int,
         "counts": {"goals": config.goals, "episodes": len(rows), "frames": frames,
                    "train_episodes": n_train, "test_episodes": len(rows) - n_train,
                    "rejected": sum(rejections.values()), "rejections": dict(rejections)},
-        "raw_logs": {"written": config.raw,
-                     "files": len(list((staging / "raw").glob("*.mcap")))},
+        "raw_logs": {"written": config.raw, "files": sum(rel.startswith("raw/")
+                                                         for rel in files)},
+        "shards": len(records),
     }
     if panoramas is not None:
         manifest["panoramas"] = panoramas
-    write_manifest(staging, manifest)
-    if root.exists():
-        shutil.rmtree(root)  # --overwrite: the new root replaces it whole
-    staging.rename(root)
+    write_manifest(staging, manifest, files)
+    finish(staging, root)
     end_errors = [r["end_error"] for r in rows if "end_error" in r]
     return KindResult(kind, root, "built", len(rows), frames, dict(rejections), end_errors,
-                      dir_size(root), time.time() - t0)
+                      dir_size(root), seconds)
 
 
-def _trajectory_row(t) -> dict:
-    g = t.goal
-    return {"goal_index": g.index, "split": g.split,
-            "start_x": t.start.x, "start_y": t.start.y, "start_yaw": t.start.yaw,
-            "goal_x": g.pose.x, "goal_y": g.pose.y, "goal_yaw": g.pose.yaw,
-            "end_x": t.end.x, "end_y": t.end.y, "end_yaw": t.end.yaw,
-            "end_error": t.end_error, "geodesic_length": t.geodesic,
-            "path_length": t.path_length, "plan_length": t.plan_length,
-            "num_frames": len(t.actions), "retries": t.retries}
+def _wait(futures: dict, bar, frames_of) -> dict[int, dict]:
+    """The records of submitted shards, in shard order, as they finish."""
+    records = {}
+    for n in sorted(futures):
+        records[n] = _result(futures[n])
+        bar.update(frames_of(records[n]))
+    return records
+
+
+def _record_frames(record: dict) -> int:
+    return sum(e["length"] for e in record["episodes"])
+
+
+def _run(config: BuildConfig, plans: list[KindPlan], ex: Executor, log) -> list[KindResult]:
+    """Submit every unfinished shard, then write each kind as its shards come in."""
+    from tqdm import tqdm
+
+    t0 = time.time()
+    todo = {p.kind: p for p in plans if p.action != "up to date"}
+    staged = {k: open_staging(p.root, config.config_sha256(k)) for k, p in todo.items()}
+    for k, (_, records) in staged.items():
+        if records:
+            log(f"{config.repo_id(k)}: resuming from {len(records)} finished shard(s)")
+    futures: dict[str, dict] = {k: {} for k in todo}
+    if "panoramas" in todo:  # small renders, queued first: the writer of meta/ starts early
+        staging, done = staged["panoramas"]
+        for shard in layout("panoramas", config.goals, [1] * config.goals, [8] * config.goals):
+            if shard.number not in done:
+                futures["panoramas"][shard.number] = ex.submit(panorama_shard, config, shard,
+                                                               staging)
+    trajectory_frames = 0
+    if "trajectories" in todo:
+        staging, done = staged["trajectories"]
+        ranges = goal_ranges("trajectories", config.goals)
+        planning = {g: ex.submit(plan_goal, config, g) for n, r in enumerate(ranges)
+                    if n not in done for g in r}
+        episode, index = 0, 0
+        bar = tqdm(total=config.goals, desc=f"{config.env}-trajectories planning", unit="goal",
+                   dynamic_ncols=True)
+        for n, r in enumerate(ranges):
+            if n in done:
+                record = done[n]
+                bar.update(len(r))
+            else:
+                goal_plans = [_result(planning.pop(g)) for g in r]
+                shard = Shard("trajectories", n, r, episode, index)
+                futures["trajectories"][n] = ex.submit(trajectory_shard, config, shard,
+                                                       goal_plans, staging)
+                record = {"episodes": [{"length": len(t.actions)} for p in goal_plans
+                                       for t in p.trajectories]}
+                bar.update(len(r))
+            episode += len(record["episodes"])
+            index += _record_frames(record)
+        bar.close()
+        trajectory_frames = index
+    results, panoramas = [], None
+    for p in plans:
+        if p.action == "up to date":
+            results.append(KindResult(p.kind, p.root, "up to date"))
+        else:
+            staging, done = staged[p.kind]
+            total = 8 * config.goals if p.kind == "panoramas" else trajectory_frames
+            with tqdm(total=total, desc=f"{config.env}-{p.kind}", unit="frame", unit_scale=True,
+                      dynamic_ncols=True) as bar:
+                bar.update(sum(_record_frames(r) for r in done.values()))
+                records = {**done, **_wait(futures[p.kind], bar, _record_frames)}
+            results.append(_assemble(config, p, staging, records, time.time() - t0,
+                                     panoramas))
+        if p.kind == "panoramas":
+            panoramas = panoramas_reference(p.root)
+    return results
+
+
+def _result(future):
+    try:
+        return future.result()
+    except BrokenProcessPool:
+        raise PanoError("a worker process died (killed, or out of memory?); the finished "
+                        "shards are kept: run the same command again to resume") from None
 
 
 def panoramas_reference(root: Path) -> dict:
@@ -325,18 +320,9 @@ def panoramas_reference(root: Path) -> dict:
             "content_sha256": m.get("content_sha256")}
 
 
-def _pool(config: BuildConfig):
-    return mp.get_context("fork").Pool(config.workers, initializer=_lower_priority)
-
-
-def _lower_priority() -> None:
-    """Workers render ahead of the writer, which is the critical path: let it go first."""
-    os.nice(5)
-
-
 def estimate_build(config: BuildConfig) -> Estimate:
-    with _pool(config) as pool:
-        return estimate(config, pool)
+    with LocalExecutor(config.workers) as ex:
+        return estimate(config, ex)
 
 
 def _log_estimate(config: BuildConfig, est: Estimate, kinds: list[str], log) -> None:
@@ -346,7 +332,8 @@ def _log_estimate(config: BuildConfig, est: Estimate, kinds: list[str], log) -> 
 
 
 def build(config: BuildConfig, dry_run: bool = False, log=print) -> list[KindResult]:
-    """Build (or reuse) every kind the config asks for; ``dry_run`` only estimates."""
+    """Build (or reuse, or resume) every kind the config asks for; ``dry_run`` only
+    estimates."""
     plans = plan_kinds(config)
     todo = [p for p in plans if p.action != "up to date"]
     if not todo and not dry_run:
@@ -354,35 +341,15 @@ def build(config: BuildConfig, dry_run: bool = False, log=print) -> list[KindRes
             log(f"{config.repo_id(p.kind)}: up to date at {p.root}")
         return [KindResult(p.kind, p.root, "up to date") for p in plans]
     scene_and_map(config.env, config.robot)  # a robot that does not fit fails here, at once
-    with _pool(config) as pool:
-        est = estimate(config, pool)
-        if dry_run:
-            _log_estimate(config, est, list(est.frames), log)
-            return []
+    if dry_run:
+        est = estimate_build(config)
+        _log_estimate(config, est, list(est.frames), log)
+        return []
+    with locked([p.root for p in todo]), LocalExecutor(config.workers) as ex:
+        est = estimate(config, ex)
         _log_estimate(config, est, [p.kind for p in todo], log)
         _check_disk(config, sum(est.bytes[p.kind] for p in todo))
-        # queue the small panorama renders first, then the planning: the workers plan while
-        # the writer takes the panoramas
-        kinds = {p.kind for p in todo}
-        pending = ([pool.apply_async(render_panorama, (config, g)) for g in range(config.goals)]
-                   if "panoramas" in kinds else [])
-        planned = (pool.imap(functools.partial(plan_goal, config), range(config.goals))
-                   if "trajectories" in kinds else None)
-        results, panoramas = [], None
-        for p in plans:
-            if p.action == "up to date":
-                results.append(KindResult(p.kind, p.root, "up to date"))
-            elif p.kind == "panoramas":
-                results.append(_build_kind(config, p, _panorama_episodes(config, pending),
-                                           config.goals, collections.Counter(), None))
-            else:
-                rejections: collections.Counter = collections.Counter()
-                results.append(_build_kind(
-                    config, p, _trajectory_episodes(config, pool, planned, rejections),
-                    config.episodes, rejections, panoramas))
-            if p.kind == "panoramas":
-                panoramas = panoramas_reference(p.root)
-    return results
+        return _run(config, plans, ex, log)
 
 
 def summary_lines(config: BuildConfig, results: list[KindResult]) -> list[str]:

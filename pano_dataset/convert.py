@@ -100,7 +100,7 @@ def read_episode(path: Path, with_frames: bool = True) -> Episode:
 def convert(raw_dir: Path, out: Path, repo_prefix: str = "pano", name: str | None = None,
             log=print) -> Path:
     """Rebuild ``<env>-trajectories`` under ``out`` from the ``*.mcap`` files of ``raw_dir``."""
-    from .writer import LeRobotWriter
+    from .writer import write_dataset
 
     raw_dir = Path(raw_dir)
     if not raw_dir.is_dir():
@@ -124,20 +124,19 @@ def convert(raw_dir: Path, out: Path, repo_prefix: str = "pano", name: str | Non
     if staging.exists():
         shutil.rmtree(staging)
     staging.parent.mkdir(parents=True, exist_ok=True)
-    frames = 0
-    try:
-        writer = LeRobotWriter(staging, f"{repo_prefix}/{env}-trajectories", "trajectories",
-                               shape[0])
+    def frames_of():
         for header in episodes:
             e = first if header.path == first.path else read_episode(header.path)
             if e.frames[0]["rgb"].shape != shape:
                 raise PanoError(f"{e.path}: images of {e.frames[0]['rgb'].shape[:2]}, the "
                                 f"other files' are {shape[:2]}")
-            writer.add_episode([trajectory_frame(f["rgb"], f["depth"], f["pose"],
-                                                 ACTION_NAMES.index(f["action"]),
-                                                 e.goal_index, e.goal) for f in e.frames])
-            frames += len(e.frames)
-        writer.finalize(sum(e.split == "train" for e in episodes))
+            yield [trajectory_frame(f["rgb"], f["depth"], f["pose"],
+                                    ACTION_NAMES.index(f["action"]), e.goal_index, e.goal)
+                   for f in e.frames]
+
+    try:
+        frames = write_dataset(staging, f"{repo_prefix}/{env}-trajectories", "trajectories",
+                               shape[0], frames_of(), sum(e.split == "train" for e in episodes))
     except BaseException:
         shutil.rmtree(staging, ignore_errors=True)  # nothing half-written is left behind
         raise

@@ -12,6 +12,7 @@ FRAME_NS = 1_000_000_000 // FPS  # simulated nanoseconds per frame (raw-log log 
 TASK = "navigate to the goal shown by the panorama"
 ACTION_NAMES = ["forward", "left", "right", "stop"]
 POSE_NAMES = ["x", "y", "yaw"]
+PNG_LEVEL = 1  # zlib level of stored PNGs: level 6 (lerobot's) is 2.5x slower, 15 % smaller
 
 
 def _image(resolution: int) -> dict:
@@ -26,6 +27,17 @@ def _depth(resolution: int) -> dict:
 
 def _vector(dtype: str, names: list[str]) -> dict:
     return {"dtype": dtype, "shape": (len(names),), "names": names}
+
+
+def png_bytes(rgb: np.ndarray) -> bytes:
+    """The lossless PNG an RGB frame is stored as, in the dataset and in the raw log alike."""
+    import cv2
+
+    ok, buf = cv2.imencode(".png", np.ascontiguousarray(rgb[..., ::-1]),
+                           [cv2.IMWRITE_PNG_COMPRESSION, PNG_LEVEL])
+    if not ok:
+        raise ValueError("PNG encoding failed")
+    return buf.tobytes()
 
 
 _ONE_HOT = np.eye(len(ACTION_NAMES), dtype=np.float32)

@@ -1,8 +1,9 @@
-"""The work a build hands to its process pool: plan a goal's trajectories, render episodes.
+"""The work a build hands to its executor: plan a goal's trajectories; render and write a
+shard (its data file, its raw logs, then its record).
 
-Every job depends only on the config and its goal (each goal draws from its own seeded
-generator), never on which worker runs it or how many there are. A worker keeps the scene,
-map and simulator of the current config between jobs.
+Every job depends only on the config and its goal or shard (each goal draws from its own
+seeded generator), never on which worker runs it or how many there are. A worker keeps the
+scene, map and simulator of the current config between jobs.
 """
 
 from __future__ import annotations
@@ -18,12 +19,15 @@ import numpy as np
 from .config import PLANNER, BuildConfig
 from .errors import PanoError
 from .expert import Trajectory, expert_trajectories
-from .features import ACTION_NAMES, FRAME_NS, frame, trajectory_frame
+from .features import ACTION_NAMES, FRAME_NS, frame, png_bytes, trajectory_frame
 from .goals import Goal, sample_goals
+from .manifest import file_sha256
 from .navmap import NavMap
 from .rawlog import RawLogWriter
 from .scenes import load_scene
+from .shards import Shard, write_record
 from .simulator import Simulator, panorama_poses
+from .writer import DataFile
 
 _STREAM_GOALS, _STREAM_STARTS = 1, 2  # seed streams: np.random.default_rng([seed, stream, ...])
 _world: dict = {}
@@ -102,30 +106,106 @@ def open_raw_log(config: BuildConfig, path: Path) -> RawLogWriter:
     return log
 
 
-def render_trajectory(config: BuildConfig, job: tuple[int, Trajectory, Path | None]
-                      ) -> list[dict]:
-    """The LeRobot frames of episode ``index`` (the view before each action, and the action);
-    with a raw folder, its MCAP log too."""
-    index, t, raw = job
-    _, _, sim, _ = world(config)
-    views = [sim.render(pose) for pose in t.poses]
-    if raw is not None:
-        with open_raw_log(config, raw / f"episode-{index:06d}.mcap") as log:
-            log.add_metadata("episode", {"index": str(index), "goal_index": str(t.goal.index),
-                                         "split": t.goal.split})
-            log.write_plan(0, t.plan)
-            for k, (pose, a, view) in enumerate(zip(t.poses, t.actions, views, strict=True)):
-                log.write_frame(k * FRAME_NS, pose, view.rgb, view.depth,
-                                ACTION_NAMES[int(a)], t.goal.pose)
-    return [trajectory_frame(view.rgb, view.depth, pose, int(a), t.goal.index, t.goal.pose)
-            for pose, a, view in zip(t.poses, t.actions, views, strict=True)]
+def _write_shard(config: BuildConfig, shard: Shard, staging: Path, episodes, rows: list[dict],
+                 rejections: Counter, raw_files: list[Path],
+                 log: RawLogWriter | None = None) -> dict:
+    """Write a shard's episodes (``episodes`` yields each one's frames and PNGs) into its data
+    file, close the shard's raw log if it has one, then write its record, which marks the shard
+    finished."""
+    data = DataFile(staging, shard.number, shard.kind, config.resolution, shard.first_episode,
+                    shard.first_index)
+    try:
+        records = [data.add_episode(frames, pngs) for frames, pngs in episodes]
+        if log is not None:
+            log.close()
+    except BaseException:
+        data.abort()
+        if log is not None:
+            log.abort()
+        raise
+    files = {data.rel: data.close()}
+    for path in raw_files:
+        files[path.relative_to(staging).as_posix()] = {"size": path.stat().st_size,
+                                                       "sha256": file_sha256(path)}
+    record = {"shard": shard.to_dict(), "episodes": records, "rows": rows, "files": files,
+              "rejections": dict(rejections)}
+    write_record(staging, shard, record)
+    return record
 
 
-def render_panorama(config: BuildConfig, g: int) -> list[dict]:
-    """The 8 LeRobot frames of goal ``g``'s panorama (view 0 at the goal's heading)."""
+def _render(sim: Simulator, poses) -> tuple[list, list[bytes]]:
+    views = [sim.render(pose) for pose in poses]
+    return views, [png_bytes(v.rgb) for v in views]
+
+
+def panorama_shard(config: BuildConfig, shard: Shard, staging: Path) -> dict:
+    """Render and write the panoramas of a shard's goals (8 frames each, view 0 at the goal's
+    heading); with raw logs, one MCAP file for the shard."""
     _, _, sim, goals = world(config)
-    gi = np.array([g], np.int64)
-    views = [(pose, sim.render(pose)) for pose in panorama_poses(goals[g].pose)]
-    return [frame(view.rgb, view.depth, pose, **{"goal.index": gi,
-                                                 "view.index": np.array([v], np.int64)})
-            for v, (pose, view) in enumerate(views)]
+    log = (open_raw_log(config, staging / "raw" / f"panoramas-{shard.goals.start:06d}.mcap")
+           if config.raw else None)
+
+    def episodes():
+        for g in shard.goals:
+            goal = goals[g]
+            poses = panorama_poses(goal.pose)
+            views, pngs = _render(sim, poses)
+            if log is not None:
+                log.add_metadata(f"goal-{g:06d}", {"index": str(g), "split": goal.split})
+                for v, (pose, view) in enumerate(zip(poses, views, strict=True)):
+                    log.write_frame((8 * g + v) * FRAME_NS, pose, view.rgb, view.depth,
+                                    goal=goal.pose, png=pngs[v])
+            gi = np.array([g], np.int64)
+            yield [frame(view.rgb, view.depth, pose, **{"goal.index": gi,
+                                                        "view.index": np.array([v], np.int64)})
+                   for v, (pose, view) in enumerate(zip(poses, views, strict=True))], pngs
+
+    rows = [{"goal_index": g, "split": goals[g].split, "goal_x": goals[g].pose.x,
+             "goal_y": goals[g].pose.y, "goal_yaw": goals[g].pose.yaw, "num_frames": 8}
+            for g in shard.goals]
+    return _write_shard(config, shard, staging, episodes(), rows, Counter(),
+                        [log.path] if log else [], log)
+
+
+def trajectory_shard(config: BuildConfig, shard: Shard, plans: list[GoalPlan],
+                     staging: Path) -> dict:
+    """Render and write a shard's planned trajectories (the view before each action, and the
+    action); with raw logs, one MCAP file per episode."""
+    _, _, sim, _ = world(config)
+    trajectories = [t for p in plans for t in p.trajectories]
+
+    def episodes():
+        for k, t in enumerate(trajectories):
+            views, pngs = _render(sim, t.poses)
+            if config.raw:
+                index = shard.first_episode + k
+                with open_raw_log(config, staging / "raw" / f"episode-{index:06d}.mcap") as log:
+                    log.add_metadata("episode", {"index": str(index),
+                                                 "goal_index": str(t.goal.index),
+                                                 "split": t.goal.split})
+                    log.write_plan(0, t.plan)
+                    for i, (pose, a, view) in enumerate(zip(t.poses, t.actions, views,
+                                                            strict=True)):
+                        log.write_frame(i * FRAME_NS, pose, view.rgb, view.depth,
+                                        ACTION_NAMES[int(a)], t.goal.pose, png=pngs[i])
+            yield [trajectory_frame(view.rgb, view.depth, pose, int(a), t.goal.index,
+                                    t.goal.pose)
+                   for pose, a, view in zip(t.poses, t.actions, views, strict=True)], pngs
+
+    rejections = sum((p.rejections for p in plans), Counter())
+    raw_files = [staging / "raw" / f"episode-{shard.first_episode + k:06d}.mcap"
+                 for k in range(len(trajectories))] if config.raw else []
+    return _write_shard(config, shard, staging, episodes(),
+                        [trajectory_row(t) for t in trajectories], rejections, raw_files)
+
+
+def trajectory_row(t: Trajectory) -> dict:
+    """A trajectory's row of ``pano/episodes.parquet``."""
+    g = t.goal
+    return {"goal_index": g.index, "split": g.split,
+            "start_x": t.start.x, "start_y": t.start.y, "start_yaw": t.start.yaw,
+            "goal_x": g.pose.x, "goal_y": g.pose.y, "goal_yaw": g.pose.yaw,
+            "end_x": t.end.x, "end_y": t.end.y, "end_yaw": t.end.yaw,
+            "end_error": t.end_error, "geodesic_length": t.geodesic,
+            "path_length": t.path_length, "plan_length": t.plan_length,
+            "num_frames": len(t.actions), "retries": t.retries}

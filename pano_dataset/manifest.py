@@ -29,11 +29,16 @@ def file_sha256(path: Path) -> str:
     return h.hexdigest()
 
 
-def file_hashes(root: Path) -> dict[str, str]:
-    """sha256 of every file in the root but the manifest itself, by relative path."""
-    return {p.relative_to(root).as_posix(): file_sha256(p)
-            for p in sorted(root.rglob("*")) if p.is_file() and p.relative_to(root).as_posix()
-            != MANIFEST}
+def file_hashes(root: Path, known: dict[str, dict] | None = None) -> dict[str, str]:
+    """sha256 of every file in the root but the manifest itself, by relative path (taken from
+    ``known`` where a writer already reported it)."""
+    known = known or {}
+    out = {}
+    for p in sorted(root.rglob("*")):
+        rel = p.relative_to(root).as_posix()
+        if p.is_file() and rel != MANIFEST:
+            out[rel] = known[rel]["sha256"] if rel in known else file_sha256(p)
+    return out
 
 
 def _hash_array(h, arr) -> None:
@@ -61,19 +66,22 @@ def _hash_array(h, arr) -> None:
             h.update(b)
 
 
-def parquet_values_sha256(paths: list[Path], h=None) -> str:
-    """Hash of the values of parquet files, row group by row group (one episode each in
-    lerobot's files, so memory stays small), column by column in name order."""
+def hash_table(h, table) -> None:
+    """Feed a table's values into a hash, column by column in name order."""
+    for name in sorted(table.column_names):
+        h.update(name.encode())
+        _hash_array(h, table.column(name).combine_chunks())
+
+
+def parquet_values_sha256(path: Path) -> str:
+    """Hash of a parquet file's values, row group by row group (one episode each in pano's and
+    lerobot's data files, so memory stays small)."""
     import pyarrow.parquet as pq
 
-    h = h or hashlib.sha256()
-    for path in paths:
-        pf = pq.ParquetFile(path)
-        for k in range(pf.num_row_groups):
-            table = pf.read_row_group(k)
-            for name in sorted(table.column_names):
-                h.update(name.encode())
-                _hash_array(h, table.column(name).combine_chunks())
+    h = hashlib.sha256()
+    pf = pq.ParquetFile(path)
+    for k in range(pf.num_row_groups):
+        hash_table(h, pf.read_row_group(k))
     return h.hexdigest()
 
 
@@ -88,18 +96,26 @@ def _canonical(value):
     return value
 
 
-def content_sha256(root: Path) -> str:
-    """Hash of what the dataset says: frame values, LeRobot metadata values, pano's tables."""
+def content_sha256(root: Path, known: dict[str, dict] | None = None) -> str:
+    """Hash of what the dataset says: LeRobot metadata values, raw logs (byte-deterministic),
+    frame values and pano's tables. ``known``: digests already taken of some files
+    (``{"sha256", "values_sha256"}`` by relative path, as the workers that wrote them report)."""
+    known = known or {}
     h = hashlib.sha256()
     for rel in ("meta/info.json", "meta/stats.json"):
         h.update(json.dumps(_canonical(json.loads((root / rel).read_text())),
                             sort_keys=True).encode())
-    for path in sorted(root.glob("raw/*.mcap")):  # raw logs are byte-deterministic
+    for path in sorted(root.glob("raw/*.mcap")):
+        rel = path.relative_to(root).as_posix()
         h.update(path.name.encode())
-        h.update(file_sha256(path).encode())
+        h.update((known[rel]["sha256"] if rel in known else file_sha256(path)).encode())
     files = sorted(root.glob("data/**/*.parquet")) + sorted(root.glob("meta/**/*.parquet"))
     files.append(root / EPISODES)
-    return parquet_values_sha256(files, h)
+    for path in files:
+        rel = path.relative_to(root).as_posix()
+        h.update((known[rel]["values_sha256"] if rel in known
+                  else parquet_values_sha256(path)).encode())
+    return h.hexdigest()
 
 
 def write_episodes(root: Path, rows: list[dict]) -> None:
@@ -128,8 +144,10 @@ def write_scene(root: Path, scene: Scene, navmap: NavMap) -> None:
         "# 0: an obstacle in the robot's height band, or no floor; 254: open floor\n")
 
 
-def write_manifest(root: Path, manifest: dict) -> None:
-    manifest = {**manifest, "files": file_hashes(root), "content_sha256": content_sha256(root)}
+def write_manifest(root: Path, manifest: dict, known: dict[str, dict] | None = None) -> None:
+    """The manifest, with every file's sha256 and the content hash, written last."""
+    manifest = {**manifest, "files": file_hashes(root, known),
+                "content_sha256": content_sha256(root, known)}
     path = root / MANIFEST
     tmp = path.with_suffix(".json.partial")
     tmp.write_text(json.dumps(manifest, indent=2, sort_keys=True))

@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .features import png_bytes
 from .pose import Pose2D
 
 TOPICS = {
@@ -51,15 +52,6 @@ def _pose(p: Pose2D):
     from foxglove_schemas_protobuf.Vector3_pb2 import Vector3
 
     return Pose(position=Vector3(x=p.x, y=p.y, z=0.0), orientation=_quat_yaw(p.yaw))
-
-
-def png_bytes(rgb: np.ndarray) -> bytes:
-    """Lossless PNG of an RGB frame."""
-    from PIL import Image
-
-    buf = io.BytesIO()
-    Image.fromarray(rgb).save(buf, format="png", compress_level=1)
-    return buf.getvalue()
 
 
 class RawLogWriter:
@@ -151,9 +143,10 @@ class RawLogWriter:
             poses=[_pose(Pose2D(float(x), float(y))) for x, y in waypoints]))
 
     def write_frame(self, t_ns: int, pose: Pose2D, rgb: np.ndarray, depth: np.ndarray,
-                    action: str | None = None, goal: Pose2D | None = None) -> None:
+                    action: str | None = None, goal: Pose2D | None = None,
+                    png: bytes | None = None) -> None:
         """One camera frame at ``pose`` (depth: uint16 mm, (H, W) or (H, W, 1)), with the
-        action taken there and the goal, if any."""
+        action taken there and the goal, if any (``png``: ``rgb`` already encoded)."""
         from foxglove_schemas_protobuf.CompressedImage_pb2 import CompressedImage
         from foxglove_schemas_protobuf.FrameTransform_pb2 import FrameTransform
         from foxglove_schemas_protobuf.PoseInFrame_pb2 import PoseInFrame
@@ -174,7 +167,7 @@ class RawLogWriter:
             rotation=Quaternion(x=_OPTICAL[0], y=_OPTICAL[1], z=_OPTICAL[2], w=_OPTICAL[3])))
         self._write("pose", t_ns, PoseInFrame(timestamp=stamp, frame_id="map", pose=_pose(pose)))
         self._write("rgb", t_ns, CompressedImage(timestamp=stamp, frame_id="camera",
-                                                 data=png_bytes(rgb), format="png"))
+                                                 data=png or png_bytes(rgb), format="png"))
         d = np.ascontiguousarray(depth.reshape(depth.shape[0], depth.shape[1]), "<u2")
         self._write("depth", t_ns, RawImage(timestamp=stamp, frame_id="camera",
                                             width=d.shape[1], height=d.shape[0],

@@ -1,37 +1,226 @@
-"""The one way pano writes a LeRobot dataset: lerobot's own ``LeRobotDataset.create``,
-``add_frame``, ``save_episode`` and ``finalize``; then the ``splits`` (which lerobot resets)."""
+"""The one way pano writes a LeRobot v3.0 dataset: data files straight from arrow, metadata
+through lerobot's own code.
+
+lerobot 0.4.4's ``add_frame``/``save_episode`` path costs about twice a 128² render per frame
+(a temporary PNG file per image at compression 6, a Hugging Face ``datasets`` round trip and
+fingerprint per episode, ``embed_images`` one row at a time), and it writes from one process.
+Here each shard's worker writes its own ``data/chunk-CCC/file-FFF.parquet`` with lerobot's exact
+arrow schema (``get_hf_features_from_features``), one row group per episode as lerobot does,
+PNG bytes encoded once (and shared with the raw log), and per-episode stats from lerobot's own
+``get_feature_stats`` on the same samples ``compute_episode_stats`` takes. The main process then
+writes ``meta/`` with ``LeRobotDatasetMetadata`` (info, tasks, the episodes table and the stats
+aggregated by ``aggregate_stats``, episode by episode, as ``save_episode`` does).
+``tests/test_writer.py`` checks that the stock ``LeRobotDataset`` loads these files exactly as it
+loads files from lerobot's own writer. See docs/dataset-format.md.
+"""
 
 from __future__ import annotations
 
+import hashlib
 import json
+import os
+import shutil
 from pathlib import Path
 
-from .features import FPS, features
+import numpy as np
+
+from .features import FPS, TASK, features, png_bytes
+
+CHUNK_FILES = 1000  # lerobot's chunks_size: files per data/chunk-CCC folder
 
 
-class LeRobotWriter:
-    """Writes episodes of one kind into a new root (which must not exist yet)."""
+def data_file(number: int) -> str:
+    """Root-relative path of data file ``number`` (lerobot's chunk/file layout)."""
+    return f"data/chunk-{number // CHUNK_FILES:03d}/file-{number % CHUNK_FILES:03d}.parquet"
 
-    def __init__(self, root: Path, repo_id: str, kind: str, resolution: int) -> None:
-        import datasets
-        from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
-        datasets.disable_progress_bars()  # a build shows one bar, its own
+def lerobot_features(kind: str, resolution: int) -> dict:
+    """The full feature dict lerobot stores: the kind's own and lerobot's default columns."""
+    from lerobot.datasets.utils import DEFAULT_FEATURES
+
+    return {**features(kind, resolution), **DEFAULT_FEATURES}
+
+
+def _image_stats(images: np.ndarray) -> dict:
+    """Stats of an episode's (N, H, W, 3) uint8 images, sampled, downsampled and normalized
+    as lerobot's ``compute_episode_stats`` does with the image files."""
+    from lerobot.datasets.compute_stats import (
+        DEFAULT_QUANTILES,
+        auto_downsample_height_width,
+        get_feature_stats,
+        sample_indices,
+    )
+
+    sampled = np.stack([auto_downsample_height_width(images[k].transpose(2, 0, 1))
+                        for k in sample_indices(len(images))])
+    stats = get_feature_stats(sampled, axis=(0, 2, 3), keepdims=True,
+                              quantile_list=DEFAULT_QUANTILES)
+    return {k: v if k == "count" else np.squeeze(v / 255.0, axis=0) for k, v in stats.items()}
+
+
+def episode_stats(columns: dict[str, np.ndarray], feats: dict) -> dict:
+    """lerobot's per-episode stats of an episode's columns (images as uint8 arrays)."""
+    from lerobot.datasets.compute_stats import compute_episode_stats
+
+    images = {k for k, ft in feats.items() if ft["dtype"] == "image"}
+    stats = compute_episode_stats({k: v for k, v in columns.items() if k not in images},
+                                  {k: ft for k, ft in feats.items() if k not in images})
+    stats.update({k: _image_stats(columns[k]) for k in images})
+    return {k: stats[k] for k in feats if k in stats}  # lerobot's order: the features'
+
+
+def _to_json(stats: dict) -> dict:
+    """Stats as JSON, dtypes kept (lerobot aggregates float32 stats in float32)."""
+    return {k: {s: [np.asarray(v).dtype.str, np.asarray(v).tolist()] for s, v in d.items()}
+            for k, d in stats.items()}
+
+
+def _from_json(stats: dict) -> dict:
+    return {k: {s: np.asarray(v, dtype) for s, (dtype, v) in d.items()}
+            for k, d in stats.items()}
+
+
+class DataFile:
+    """One data file of consecutive episodes, written by whichever process renders them.
+
+    ``add_episode`` returns the episode's record for the metadata (plain JSON); ``close``
+    gives the file its final name and returns its sizes and hashes. Until then the file is
+    ``<name>.partial``, so an interrupted write never looks finished.
+    """
+
+    def __init__(self, root: Path, number: int, kind: str, resolution: int,
+                 first_episode: int, first_index: int) -> None:
+        import pyarrow.parquet as pq
+        from lerobot.datasets.utils import get_hf_features_from_features
+
         self.root = Path(root)
-        self._ds = LeRobotDataset.create(repo_id, fps=FPS, features=features(kind, resolution),
-                                         root=self.root, use_videos=False)
-        self.episodes = 0
+        self.rel = data_file(number)
+        self.number = number
+        self.path = self.root / self.rel
+        self.partial = self.path.with_name(self.path.name + ".partial")
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self.features = lerobot_features(kind, resolution)
+        self.schema = get_hf_features_from_features(self.features).arrow_schema
+        self._writer = pq.ParquetWriter(self.partial, schema=self.schema, compression="snappy",
+                                        use_dictionary=True)
+        self._values = hashlib.sha256()
+        self.episode = first_episode
+        self.index = first_index
 
-    def add_episode(self, frames: list[dict]) -> None:
-        for frame in frames:
-            self._ds.add_frame(frame)
-        self._ds.save_episode()
-        self.episodes += 1
+    def add_episode(self, frames: list[dict], pngs: list[bytes] | None = None) -> dict:
+        """Append one episode (LeRobot frames as ``features.frame`` makes them; ``pngs``: the
+        RGB images already PNG-encoded, else they are encoded here)."""
+        from .manifest import hash_table
 
-    def finalize(self, n_train: int) -> None:
-        """Close the files and write the train/test split: episodes [0, n_train) train."""
-        self._ds.finalize()
-        path = self.root / "meta" / "info.json"
-        info = json.loads(path.read_text())
-        info["splits"] = {"train": f"0:{n_train}", "test": f"{n_train}:{self.episodes}"}
-        path.write_text(json.dumps(info, indent=4))
+        n = len(frames)
+        rgb_key = "observation.images.rgb"
+        if pngs is None:
+            pngs = [png_bytes(f[rgb_key]) for f in frames]
+        columns = {k: np.stack([f[k] for f in frames]) for k in frames[0] if k != "task"}
+        columns.update({
+            "timestamp": np.arange(n) / FPS,  # float64 for the stats, as lerobot's buffer
+            "frame_index": np.arange(n), "episode_index": np.full(n, self.episode),
+            "index": np.arange(self.index, self.index + n), "task_index": np.zeros(n, np.int64),
+        })
+        table = self._table(columns, pngs)
+        self._writer.write_table(table)
+        hash_table(self._values, table)
+        record = {"episode_index": self.episode, "tasks": [TASK], "length": n,
+                  "data/chunk_index": self.number // CHUNK_FILES,
+                  "data/file_index": self.number % CHUNK_FILES,
+                  "dataset_from_index": self.index, "dataset_to_index": self.index + n,
+                  "stats": _to_json(episode_stats(columns, self.features))}
+        self.episode += 1
+        self.index += n
+        return record
+
+    def _table(self, columns: dict[str, np.ndarray], pngs: list[bytes]):
+        import pyarrow as pa
+
+        arrays = []
+        for field in self.schema:
+            key, ft = field.name, self.features[field.name]
+            if ft["dtype"] == "image":
+                names = [f"frame-{k:06d}.png" for k in range(len(pngs))]
+                arrays.append(pa.StructArray.from_arrays(
+                    [pa.array(pngs, pa.binary()), pa.array(names, pa.string())],
+                    names=["bytes", "path"]))
+            elif isinstance(field.type, pa.ExtensionType):  # datasets' ArrayND: nested lists
+                values = np.ascontiguousarray(columns[key], ft["dtype"])
+                storage = pa.array(values.reshape(-1))
+                for size in values.shape[:0:-1]:
+                    storage = pa.ListArray.from_arrays(
+                        pa.array(np.arange(0, len(storage) + 1, size, dtype=np.int32)), storage)
+                arrays.append(pa.ExtensionArray.from_storage(field.type, storage))
+            elif pa.types.is_fixed_size_list(field.type):
+                values = np.ascontiguousarray(columns[key], ft["dtype"])
+                arrays.append(pa.FixedSizeListArray.from_arrays(pa.array(values.reshape(-1)),
+                                                                values.shape[1]))
+            else:
+                arrays.append(pa.array(np.asarray(columns[key], ft["dtype"]).reshape(-1)))
+        return pa.Table.from_arrays(arrays, schema=self.schema)
+
+    def close(self) -> dict:
+        from .manifest import file_sha256
+
+        self._writer.close()
+        os.replace(self.partial, self.path)
+        return {"path": self.rel, "size": self.path.stat().st_size,
+                "sha256": file_sha256(self.path), "values_sha256": self._values.hexdigest()}
+
+    def abort(self) -> None:
+        self._writer.close()
+        self.partial.unlink(missing_ok=True)
+
+
+def write_meta(root: Path, repo_id: str, kind: str, resolution: int, episodes: list[dict],
+               n_train: int) -> None:
+    """``meta/`` for the data files of ``root`` from their episode records (in episode order),
+    with lerobot's own metadata writer; then the train/test split, which lerobot resets:
+    episodes [0, n_train) are train."""
+    from lerobot.datasets.compute_stats import aggregate_stats
+    from lerobot.datasets.lerobot_dataset import LeRobotDatasetMetadata
+    from lerobot.datasets.utils import flatten_dict, write_info, write_stats
+
+    root = Path(root)
+    tmp = root / ".meta.partial"
+    for old in (tmp, root / "meta"):
+        if old.exists():
+            shutil.rmtree(old)
+    meta = LeRobotDatasetMetadata.create(repo_id, fps=FPS, features=features(kind, resolution),
+                                         root=tmp, use_videos=False)
+    meta.save_episode_tasks([TASK])
+    stats = None
+    for record in episodes:
+        ep_stats = _from_json(record["stats"])
+        row = {k: v for k, v in record.items() if k != "stats"}
+        meta._save_episode_metadata({**row, **flatten_dict({"stats": ep_stats})})
+        stats = ep_stats if stats is None else aggregate_stats([stats, ep_stats])
+    meta._close_writer()
+    meta.info.update(total_episodes=len(episodes),
+                     total_frames=sum(r["length"] for r in episodes), total_tasks=1,
+                     splits={"train": f"0:{n_train}", "test": f"{n_train}:{len(episodes)}"})
+    write_info(meta.info, tmp)
+    if stats is not None:
+        write_stats(stats, tmp)
+    os.replace(tmp / "meta", root / "meta")
+    tmp.rmdir()
+
+
+def write_dataset(root: Path, repo_id: str, kind: str, resolution: int, episodes,
+                  n_train: int) -> int:
+    """A whole dataset in one data file from an iterable of frame lists (for small jobs such
+    as ``convert``; builds write one file per shard). Returns the number of frames."""
+    data = DataFile(root, 0, kind, resolution, 0, 0)
+    try:
+        records = [data.add_episode(frames) for frames in episodes]
+    except BaseException:
+        data.abort()
+        raise
+    data.close()
+    write_meta(root, repo_id, kind, resolution, records, n_train)
+    return sum(r["length"] for r in records)
+
+
+def read_records(path: Path) -> dict:
+    return json.loads(Path(path).read_text())

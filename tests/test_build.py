@@ -25,6 +25,14 @@ def episodes(root):
     return pq.read_table(root / "pano" / "episodes.parquet").to_pandas()
 
 
+def frames_table(root, columns):
+    """The columns of every data file of a root, in order."""
+    import pyarrow as pa
+
+    return pa.concat_tables(pq.read_table(p, columns=columns)
+                            for p in sorted((root / "data").rglob("*.parquet")))
+
+
 def manifest(root):
     return json.loads((root / "pano" / "manifest.json").read_text())
 
@@ -66,8 +74,8 @@ def test_delta_timestamps_give_four_past_frames_and_the_current(tiny_build):
 
 
 def test_every_action_replays_to_the_next_stored_pose(tiny_build):
-    table = pq.read_table(next((tiny_build["trajectories"] / "data").rglob("*.parquet")),
-                          columns=["observation.state", "action", "episode_index"]).to_pandas()
+    table = frames_table(tiny_build["trajectories"],
+                         ["observation.state", "action", "episode_index"]).to_pandas()
     with Simulator(load_scene("house2"), resolution=16, renderer="tiny") as sim:
         for _, ep in table.groupby("episode_index"):
             states = np.stack(ep["observation.state"].to_numpy())
@@ -90,8 +98,7 @@ def test_goals_and_episode_table(tiny_build):
     test_goals = set(goals.loc[goals["split"] == "test", "goal_index"])
     # no test goal in a train episode, in the episode table and in the frames themselves
     assert not test_goals & set(eps.loc[eps["split"] == "train", "goal_index"])
-    frames = pq.read_table(next((traj / "data").rglob("*.parquet")),
-                           columns=["goal.index", "episode_index"]).to_pandas()
+    frames = frames_table(traj, ["goal.index", "episode_index"]).to_pandas()
     train_frames = frames[frames["episode_index"] < n_train]
     assert not test_goals & set(train_frames["goal.index"].to_numpy().ravel().tolist())
     assert (eps["end_error"] <= 0.1).all()
@@ -105,9 +112,8 @@ def test_goals_and_episode_table(tiny_build):
 
 
 def test_panorama_views_are_45_degrees_apart(tiny_build):
-    table = pq.read_table(next((tiny_build["panoramas"] / "data").rglob("*.parquet")),
-                          columns=["observation.state", "view.index", "episode_index"]
-                          ).to_pandas()
+    table = frames_table(tiny_build["panoramas"],
+                         ["observation.state", "view.index", "episode_index"]).to_pandas()
     ep = table[table["episode_index"] == 1]
     yaws = np.stack(ep["observation.state"].to_numpy())[:, 2]
     steps = np.diff(np.unwrap(yaws))
@@ -255,9 +261,7 @@ def test_raw_logs_beside_the_datasets_match_them_exactly(tiny_build):
     import pyarrow.compute as pc
     from PIL import Image
 
-    table = pq.read_table(next((traj / "data").rglob("*.parquet")),
-                          columns=["observation.images.rgb", "observation.depth",
-                                   "episode_index"])
+    table = frames_table(traj, ["observation.images.rgb", "observation.depth", "episode_index"])
     table = table.filter(pc.equal(table["episode_index"], 2))
     frames = read_frames(logs[2])
     assert len(frames) == table.num_rows

@@ -1,16 +1,24 @@
 """pano-dataset convert: MCAP raw logs -> the trajectories dataset, equal data columns."""
 
+import hashlib
 import subprocess
 import sys
 
+import pyarrow.parquet as pq
 import pytest
 
 from pano_dataset.cli import main
-from pano_dataset.manifest import parquet_values_sha256
+from pano_dataset.manifest import hash_table
 
 
 def data_hash(root):
-    return parquet_values_sha256(sorted((root / "data").rglob("*.parquet")))
+    """The frames' values, episode by episode, whatever files hold them."""
+    h = hashlib.sha256()
+    for path in sorted((root / "data").rglob("*.parquet")):
+        pf = pq.ParquetFile(path)
+        for k in range(pf.num_row_groups):
+            hash_table(h, pf.read_row_group(k))
+    return h.hexdigest()
 
 
 def test_convert_round_trip_gives_the_same_data_columns(tiny_build, tmp_path):

@@ -1,0 +1,80 @@
+"""Shards: the independent units of a build.
+
+A shard is a contiguous range of goals of one kind: its episodes, its data file
+(``data/chunk-CCC/file-FFF.parquet``, number = shard number) and its raw logs. The layout
+depends only on the config (never on the number of workers), so any executor can run the
+shards in any order and the merged dataset is the same. A shard is finished exactly when its
+record ``pano/shards/NNNNN.json`` exists in the staging folder: the worker writes it last,
+after the data file and the raw logs have their final names, with what the main process
+needs to write the metadata (episode stats, rows, file sizes and hashes).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+PANORAMA_GOALS = 125  # goals per panoramas shard: 1000 frames, one raw log file
+TRAJECTORY_GOALS = 1  # goals per trajectories shard: its ~10 trajectories (~1,200 frames)
+RECORDS = "pano/shards"
+
+
+@dataclass(frozen=True)
+class Shard:
+    kind: str
+    number: int  # shard number = its data file number
+    goals: range
+    first_episode: int  # global index of its first episode
+    first_index: int  # global index of its first frame
+
+    def to_dict(self) -> dict:
+        return {"kind": self.kind, "number": self.number, "goals": [self.goals.start,
+                                                                    self.goals.stop],
+                "first_episode": self.first_episode, "first_index": self.first_index}
+
+
+def goal_ranges(kind: str, goals: int) -> list[range]:
+    size = PANORAMA_GOALS if kind == "panoramas" else TRAJECTORY_GOALS
+    return [range(a, min(a + size, goals)) for a in range(0, goals, size)]
+
+
+def layout(kind: str, goals: int, episodes_per_goal: list[int],
+           frames_per_goal: list[int]) -> list[Shard]:
+    """The shards of a kind, given each goal's episode and frame counts."""
+    shards, episode, index = [], 0, 0
+    for number, r in enumerate(goal_ranges(kind, goals)):
+        shards.append(Shard(kind, number, r, episode, index))
+        episode += sum(episodes_per_goal[g] for g in r)
+        index += sum(frames_per_goal[g] for g in r)
+    return shards
+
+
+def record_path(staging: Path, number: int) -> Path:
+    return Path(staging) / RECORDS / f"{number:05d}.json"
+
+
+def write_record(staging: Path, shard: Shard, record: dict) -> None:
+    path = record_path(staging, shard.number)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".partial")
+    tmp.write_text(json.dumps(record))
+    os.replace(tmp, path)
+
+
+def read_records(staging: Path) -> dict[int, dict]:
+    """The finished shards' records whose files are all present with their recorded sizes
+    (anything else is an unfinished shard, to be redone)."""
+    records = {}
+    for path in sorted((Path(staging) / RECORDS).glob("*.json")):
+        try:
+            record = json.loads(path.read_text())
+        except (OSError, json.JSONDecodeError):
+            continue
+        files_ok = all((Path(staging) / rel).is_file()
+                       and (Path(staging) / rel).stat().st_size == f["size"]
+                       for rel, f in record["files"].items())
+        if files_ok:
+            records[record["shard"]["number"]] = record
+    return records
