@@ -163,7 +163,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"pano-dataset: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        print("pano-dataset: interrupted", file=sys.stderr)
+        print("pano-dataset: interrupted (a build keeps its finished shards: the same command "
+              "resumes from them)", file=sys.stderr)
         return 130
 
 

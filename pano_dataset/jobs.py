@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import functools
 import json
+import os
 from collections import Counter
 from dataclasses import dataclass
 from pathlib import Path
@@ -97,11 +98,12 @@ def raw_metadata(config: BuildConfig) -> dict[str, dict[str, str]]:
                      "robot": json.dumps(config.robot.to_dict(), sort_keys=True)}}
 
 
-def open_raw_log(config: BuildConfig, path: Path) -> RawLogWriter:
+def open_raw_log(config: BuildConfig, path: Path, rename_on_close: bool = True
+                 ) -> RawLogWriter:
     """A raw log with this build's metadata and, once, its map (no simulator needed)."""
     _, navmap = scene_and_map(config.env, config.robot)
     log = RawLogWriter(path, raw_metadata(config), config.resolution, config.robot.fov_deg,
-                       config.robot.camera_height)
+                       config.robot.camera_height, rename_on_close)
     log.write_map(0, navmap.blocked, navmap.origin, navmap.resolution)
     return log
 
@@ -110,8 +112,9 @@ def _write_shard(config: BuildConfig, shard: Shard, staging: Path, episodes, row
                  rejections: Counter, raw_files: list[Path],
                  log: RawLogWriter | None = None) -> dict:
     """Write a shard's episodes (``episodes`` yields each one's frames and PNGs) into its data
-    file, close the shard's raw log if it has one, then write its record, which marks the shard
-    finished."""
+    file and close the shard's raw log if it has one; then give the data file and the raw logs
+    (``raw_files``, written as ``<name>.partial``) their names, and write the record, which
+    marks the shard finished. Until then every file of the shard ends in ``.partial``."""
     data = DataFile(staging, shard.number, shard.kind, config.resolution, shard.first_episode,
                     shard.first_index)
     try:
@@ -125,6 +128,7 @@ def _write_shard(config: BuildConfig, shard: Shard, staging: Path, episodes, row
         raise
     files = {data.rel: data.close()}
     for path in raw_files:
+        os.replace(path.with_name(path.name + ".partial"), path)
         files[path.relative_to(staging).as_posix()] = {"size": path.stat().st_size,
                                                        "sha256": file_sha256(path)}
     record = {"shard": shard.to_dict(), "episodes": records, "rows": rows, "files": files,
@@ -142,8 +146,8 @@ def panorama_shard(config: BuildConfig, shard: Shard, staging: Path) -> dict:
     """Render and write the panoramas of a shard's goals (8 frames each, view 0 at the goal's
     heading); with raw logs, one MCAP file for the shard."""
     _, _, sim, goals = world(config)
-    log = (open_raw_log(config, staging / "raw" / f"panoramas-{shard.goals.start:06d}.mcap")
-           if config.raw else None)
+    log = (open_raw_log(config, staging / "raw" / f"panoramas-{shard.goals.start:06d}.mcap",
+                        rename_on_close=False) if config.raw else None)
 
     def episodes():
         for g in shard.goals:
@@ -179,7 +183,8 @@ def trajectory_shard(config: BuildConfig, shard: Shard, plans: list[GoalPlan],
             views, pngs = _render(sim, t.poses)
             if config.raw:
                 index = shard.first_episode + k
-                with open_raw_log(config, staging / "raw" / f"episode-{index:06d}.mcap") as log:
+                path = staging / "raw" / f"episode-{index:06d}.mcap"
+                with open_raw_log(config, path, rename_on_close=False) as log:
                     log.add_metadata("episode", {"index": str(index),
                                                  "goal_index": str(t.goal.index),
                                                  "split": t.goal.split})

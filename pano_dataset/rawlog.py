@@ -63,7 +63,8 @@ class RawLogWriter:
     """
 
     def __init__(self, path: Path, metadata: dict[str, dict[str, str]], resolution: int,
-                 fov_deg: float = 90.0, camera_height: float = 1.05) -> None:
+                 fov_deg: float = 90.0, camera_height: float = 1.05,
+                 rename_on_close: bool = True) -> None:
         from mcap.writer import CompressionType, Writer
 
         self.path = Path(path)
@@ -78,6 +79,7 @@ class RawLogWriter:
         self.camera_height = camera_height
         self._calibrated = False
         self._metadata = metadata
+        self._rename = rename_on_close  # False: the caller renames .partial (with others)
 
     # ------------------------------------------------------------------ plumbing
     def _channel(self, key: str, message_class=None) -> int:
@@ -186,12 +188,14 @@ class RawLogWriter:
 
     # ------------------------------------------------------------------ life cycle
     def close(self) -> None:
-        """Write the summary and footer, then give the file its final name."""
+        """Write the summary and footer, then give the file its final name (unless the
+        writer was made with ``rename_on_close=False``)."""
         for name, data in sorted(self._metadata.items()):
             self._writer.add_metadata(name, {k: str(v) for k, v in sorted(data.items())})
         self._writer.finish()
         self._file.close()
-        os.replace(self.partial, self.path)
+        if self._rename:
+            os.replace(self.partial, self.path)
 
     def abort(self) -> None:
         self._file.close()

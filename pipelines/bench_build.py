@@ -1,93 +1,160 @@
-"""Benchmark: where a trajectories build spends its time, per frame, on one worker.
+"""Benchmark: what a trajectories build costs beyond rendering, per frame and end to end.
 
-    python pipelines/bench_build.py [--envs house1 area2] [--goals 4] [--starts 5] [--resolution 64]
+    python pipelines/bench_build.py [--env house1] [--goals 2] [--resolutions 64 128 256]
+                                    [--workers 1 N]
 
-For each env it plans (two Dijkstra fields per goal + tracebacks + discretization), executes
-with collision checks, renders and writes with lerobot's writer the same trajectories the
-build would make for its first goals, and prints the split render / plan / collide / write in
-ms per frame, the planning cost as a share of the rendering cost (target <= 10 %), and the
-raw render cost of the same poses for reference.
+1. The per-frame split on one worker (one process, each stage timed alone on the same
+   trajectories): plan (Dijkstra fields, tracebacks, discretization), collide (executing the
+   actions with collision checks), render, PNG, parquet (arrow table, per-episode stats, file
+   write) and MCAP (the raw logs).
+2. End to end against the raw cost: a real ``build`` (panoramas + trajectories, raw logs on)
+   of ``--goals`` goals x 10 trajectories with W workers, then render-only of exactly the
+   poses it stored (read back from the datasets) with the same W workers. The ratio
+   end-to-end / render-only frames/s is the issue's target (>= 50 % at 128² in house1).
 """
 
 from __future__ import annotations
 
 import argparse
-import itertools
+import os
 import tempfile
 import time
-from collections import Counter
 from pathlib import Path
 
 import numpy as np
 
-from pano_dataset.config import PLANNER, BuildConfig, preset_values
-from pano_dataset.expert import END_TOLERANCE, Trajectory, candidates, execute
-from pano_dataset.jobs import goal_set, render_trajectory, scene_and_map, starts_rng, world
-from pano_dataset.planner import GoalPlanner
+from pano_dataset.build import build
+from pano_dataset.config import STARTS_PER_GOAL, BuildConfig
+from pano_dataset.executor import LocalExecutor
+from pano_dataset.expert import execute
+from pano_dataset.features import ACTION_NAMES, FRAME_NS, png_bytes, trajectory_frame
+from pano_dataset.jobs import open_raw_log, plan_goal, world
+from pano_dataset.pose import Pose2D
 from pano_dataset.scenes import BUILTIN, load_scene
-from pano_dataset.writer import LeRobotWriter
+from pano_dataset.writer import DataFile
 
 
-def bench(env: str, goals: int, starts: int, resolution: int) -> dict:
-    values = preset_values("default", env)
-    config = BuildConfig(env=env, scene_sha256=load_scene(env).sha256, resolution=resolution,
-                         goals=values["goals"], episodes=values["episodes"])
-    _, navmap = scene_and_map(env, config.robot)
+def config_for(env: str, goals: int, resolution: int, workers: int = 1, out=None) -> BuildConfig:
+    return BuildConfig(env=env, scene_sha256=load_scene(env).sha256, goals=goals,
+                       episodes=goals * STARTS_PER_GOAL, resolution=resolution, workers=workers,
+                       out=out)
+
+
+def split(env: str, goals: int, resolution: int) -> dict:
+    """Seconds per stage on one worker, and the frame count."""
+    config = config_for(env, goals, resolution)
     _, _, sim, _ = world(config)
-    t = {"plan": 0.0, "collide": 0.0, "render": 0.0, "write": 0.0}
+    t = dict.fromkeys(("plan", "collide", "render", "png", "parquet", "mcap"), 0.0)
     trajectories = []
-    for goal in goal_set(config, navmap)[:goals]:
+    for g in range(goals):
         t0 = time.perf_counter()
-        planner = GoalPlanner(navmap, (goal.pose.x, goal.pose.y), PLANNER["factor"])
-        stream = candidates(navmap, planner, goal, starts_rng(config, goal.index), config.robot,
-                            Counter())
-        cands = list(itertools.islice(stream, starts))
+        trajectories += plan_goal(config, g).trajectories
         t["plan"] += time.perf_counter() - t0
-        for start, _, actions in cands:
-            t0 = time.perf_counter()
-            poses, collided = execute(sim, start, actions)
-            t["collide"] += time.perf_counter() - t0
-            if not collided and sim.pose.distance_to(goal.pose) <= END_TOLERANCE:
-                trajectories.append((goal, poses, actions))
-    episodes = []
-    t0 = time.perf_counter()
-    for goal, poses, actions in trajectories:
-        traj = Trajectory(goal, poses, actions, poses[-1], 0.0, 0.0, 0, np.zeros((0, 2)))
-        episodes.append(render_trajectory(config, (0, traj, None)))
-    t["render"] = time.perf_counter() - t0
-    with tempfile.TemporaryDirectory() as tmp:
+    for tr in trajectories:  # collision-checked execution alone (planning did it once too)
         t0 = time.perf_counter()
-        writer = LeRobotWriter(Path(tmp) / "root", "bench/trajectories", "trajectories",
-                               resolution)
-        for ep in episodes:
-            writer.add_episode(ep)
-        writer.finalize(len(episodes))
-        t["write"] = time.perf_counter() - t0
-    frames = sum(len(ep) for ep in episodes)
-    return {"env": env, "frames": frames, "trajectories": len(episodes), **t}
+        execute(sim, tr.start, tr.actions)
+        t["collide"] += time.perf_counter() - t0
+    t["plan"] -= t["collide"]
+    with tempfile.TemporaryDirectory() as tmp:
+        data = DataFile(Path(tmp), 0, "trajectories", resolution, 0, 0)
+        for k, tr in enumerate(trajectories):
+            t0 = time.perf_counter()
+            views = [sim.render(p) for p in tr.poses]
+            t1 = time.perf_counter()
+            pngs = [png_bytes(v.rgb) for v in views]
+            t2 = time.perf_counter()
+            frames = [trajectory_frame(v.rgb, v.depth, p, int(a), tr.goal.index, tr.goal.pose)
+                      for p, a, v in zip(tr.poses, tr.actions, views, strict=True)]
+            data.add_episode(frames, pngs)
+            t3 = time.perf_counter()
+            with open_raw_log(config, Path(tmp) / f"episode-{k:06d}.mcap") as log:
+                log.write_plan(0, tr.plan)
+                for i, (p, a, v) in enumerate(zip(tr.poses, tr.actions, views, strict=True)):
+                    log.write_frame(i * FRAME_NS, p, v.rgb, v.depth, ACTION_NAMES[int(a)],
+                                    tr.goal.pose, png=pngs[i])
+            t4 = time.perf_counter()
+            t["render"] += t1 - t0
+            t["png"] += t2 - t1
+            t["parquet"] += t3 - t2
+            t["mcap"] += t4 - t3
+        t0 = time.perf_counter()
+        data.close()
+        t["parquet"] += time.perf_counter() - t0
+    return {"frames": sum(len(tr.poses) for tr in trajectories), **t}
+
+
+def _render_poses(config: BuildConfig, poses: np.ndarray) -> int:
+    _, _, sim, _ = world(config)
+    for x, y, yaw in poses:
+        sim.render(Pose2D(float(x), float(y), float(yaw)))
+    return len(poses)
+
+
+def _stored_poses(out: Path, env: str) -> np.ndarray:
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    tables = [pq.read_table(p, columns=["observation.state"])
+              for kind in ("panoramas", "trajectories")
+              for p in sorted((out / f"{env}-{kind}" / "data").rglob("*.parquet"))]
+    return np.stack(pa.concat_tables(tables)["observation.state"].to_numpy(zero_copy_only=False))
+
+
+def end_to_end(env: str, goals: int, resolution: int, workers: int) -> dict:
+    """Frames/s of a real build and of rendering the same poses, with ``workers`` workers."""
+    with tempfile.TemporaryDirectory() as tmp:
+        config = config_for(env, goals, resolution, workers, Path(tmp))
+        t0 = time.perf_counter()
+        build(config, log=lambda *_: None)
+        t_build = time.perf_counter() - t0
+        poses = _stored_poses(Path(tmp), env)
+    config = config_for(env, goals, resolution, workers)
+    chunks = np.array_split(poses, 8 * workers)
+    with LocalExecutor(workers) as ex:
+        t0 = time.perf_counter()
+        # world() set-up (scene, map, simulator) counts in both, as in the build
+        rendered = sum(f.result() for f in [ex.submit(_render_poses, config, c) for c in chunks])
+        t_render = time.perf_counter() - t0
+    return {"frames": rendered, "build_fps": rendered / t_build,
+            "render_fps": rendered / t_render}
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--envs", nargs="+", default=["house1", "area2"], choices=list(BUILTIN))
-    parser.add_argument("--goals", type=int, default=4)
-    parser.add_argument("--starts", type=int, default=5, help="trajectories per goal")
-    parser.add_argument("--resolution", type=int, default=64)
+    parser.add_argument("--env", default="house1", choices=list(BUILTIN))
+    parser.add_argument("--goals", type=int, default=2, help="goals (x10 trajectories)")
+    parser.add_argument("--resolutions", type=int, nargs="+", default=[64, 128, 256])
+    parser.add_argument("--workers", type=int, nargs="+", default=[1, os.cpu_count() or 1])
+    parser.add_argument("--skip-split", action="store_true")
     args = parser.parse_args()
     import lerobot.datasets.lerobot_dataset  # noqa: F401  (imported before any timing)
 
-    print(f"one worker, {args.resolution}², {args.goals} goals x {args.starts} trajectories; "
-          "ms per frame\n")
-    print("| env | frames | frames/traj | render | plan | collide | write | total | "
-          "plan / render |")
-    print("|---|---|---|---|---|---|---|---|---|")
-    for env in args.envs:
-        r = bench(env, args.goals, args.starts, args.resolution)
-        n = r["frames"]
-        ms = {k: 1000 * r[k] / n for k in ("render", "plan", "collide", "write")}
-        print(f"| {env} | {n} | {n / r['trajectories']:.0f} | {ms['render']:.2f} | "
-              f"{ms['plan']:.2f} | {ms['collide']:.3f} | {ms['write']:.2f} | "
-              f"{sum(ms.values()):.2f} | {100 * r['plan'] / r['render']:.1f} % |", flush=True)
+    print(f"{args.env}, {args.goals} goals x {STARTS_PER_GOAL} trajectories, "
+          f"{os.cpu_count()} cores\n")
+    if not args.skip_split:
+        print("per-frame split on one worker, ms per frame\n")
+        print("| res | frames | render | plan | collide | PNG | parquet | MCAP | total | "
+              "render / total |")
+        print("|---|---|---|---|---|---|---|---|---|---|")
+        for res in args.resolutions:
+            with LocalExecutor(1) as ex:  # simulators live in workers only, as in a build
+                r = ex.submit(split, args.env, args.goals, res).result()
+            ms = {k: 1000 * v / r["frames"] for k, v in r.items() if k != "frames"}
+            total = sum(ms.values())
+            print(f"| {res}² | {r['frames']} | {ms['render']:.2f} | {ms['plan']:.2f} | "
+                  f"{ms['collide']:.3f} | {ms['png']:.2f} | {ms['parquet']:.2f} | "
+                  f"{ms['mcap']:.2f} | {total:.2f} | {100 * ms['render'] / total:.0f} % |",
+                  flush=True)
+        print()
+    print("end to end (real build, raw logs on) vs render-only of the same poses\n")
+    print("| res | workers | frames | build frames/s | render-only frames/s | ratio |")
+    print("|---|---|---|---|---|---|")
+    for res in args.resolutions:
+        for w in args.workers:
+            r = end_to_end(args.env, args.goals, res, w)
+            print(f"| {res}² | {w} | {r['frames']} | {r['build_fps']:.0f} | "
+                  f"{r['render_fps']:.0f} | {100 * r['build_fps'] / r['render_fps']:.0f} % |",
+                  flush=True)
 
 
 if __name__ == "__main__":

@@ -1,7 +1,6 @@
 """A tiny build as a user meets it: stock LeRobot loading, replay, splits, reruns, bad input."""
 
 import json
-import os
 import subprocess
 import sys
 from pathlib import Path
@@ -160,30 +159,6 @@ def test_dry_run_estimate_is_close_to_the_real_size(tiny_build, capsys):
                  "--out", "/nonexistent/pano-dry-run"]) == 0
     assert "estimate:" in capsys.readouterr().out
     assert not Path("/nonexistent/pano-dry-run").exists()
-
-
-def test_interrupted_build_leaves_nothing_that_looks_finished(tmp_path):
-    args = [sys.executable, "-m", "pano_dataset.cli", "build", "--env", "house2", "--preset",
-            "tiny", "--episodes", "40", "--out", str(tmp_path), "--workers", "1"]
-    proc = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                            env={**os.environ})
-    staging = tmp_path / ".house2-trajectories.partial"
-    for _ in range(600):
-        if (staging / "data").exists():
-            break
-        if proc.poll() is not None:
-            pytest.fail("the build ended before it could be interrupted")
-        import time
-
-        time.sleep(0.05)
-    proc.kill()
-    proc.wait()
-    assert not (tmp_path / "house2-trajectories").exists()
-    assert staging.exists()
-    assert main(["build", "--env", "house2", "--preset", "tiny", "--episodes", "40", "--out",
-                 str(tmp_path)]) == 0
-    assert manifest(tmp_path / "house2-trajectories")["counts"]["episodes"] == 40
-    assert not staging.exists()
 
 
 @pytest.mark.parametrize("extra,message", [

@@ -1,0 +1,115 @@
+"""Interrupted builds resume from their finished shards and end equal to an uninterrupted
+build; two builds never write into the same root at once."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from pano_dataset.cli import main
+from pano_dataset.staging import locked
+
+ARGS = ["build", "--env", "house2", "--preset", "tiny", "--episodes", "40"]
+
+
+def content(root: Path) -> str:
+    return json.loads((root / "pano" / "manifest.json").read_text())["content_sha256"]
+
+
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory) -> Path:
+    """The same build, never interrupted."""
+    out = tmp_path_factory.mktemp("reference")
+    assert main([*ARGS, "--out", str(out), "--workers", "2"]) == 0
+    return out
+
+
+def _children(pid: int) -> list[int]:
+    kids = []
+    for task in Path(f"/proc/{pid}/task").iterdir():
+        kids += [int(k) for k in (task / "children").read_text().split()]
+    return kids
+
+
+def _start(out: Path) -> subprocess.Popen:
+    return subprocess.Popen([sys.executable, "-m", "pano_dataset.cli", *ARGS, "--out", str(out),
+                             "--workers", "2"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True, env={**os.environ})
+
+
+def _wait_mid_shard(proc: subprocess.Popen, staging: Path) -> None:
+    """Until at least one trajectories shard is finished and another is being written."""
+    for _ in range(1200):
+        finished = list((staging / "pano" / "shards").glob("*.json"))
+        if finished and list(staging.glob("data/*/*.parquet.partial")):
+            return
+        if proc.poll() is not None:
+            pytest.fail(f"the build ended before it could be interrupted: {proc.stderr.read()}")
+        time.sleep(0.02)
+    pytest.fail("no shard finished in 24 s")
+
+
+@pytest.mark.parametrize("how", ["kill a worker", "ctrl-c", "kill the build"])
+def test_an_interrupted_build_resumes_and_equals_an_uninterrupted_one(tmp_path, reference,
+                                                                      capsys, how):
+    proc = _start(tmp_path)
+    staging = tmp_path / ".house2-trajectories.partial"
+    _wait_mid_shard(proc, staging)
+    if how == "kill a worker":
+        os.kill(_children(proc.pid)[0], signal.SIGKILL)
+    else:
+        proc.send_signal(signal.SIGINT if how == "ctrl-c" else signal.SIGKILL)
+    _, err = proc.communicate(timeout=60)
+    expected = {"kill a worker": 2, "ctrl-c": 130, "kill the build": -signal.SIGKILL}[how]
+    assert proc.returncode == expected, err
+    assert "Traceback" not in err
+    if how == "kill a worker":
+        assert "worker process died" in err and "run the same command again" in err
+    # nothing looks finished: no root, and every file in the staging folder is either a
+    # finished shard's or still has its .partial name
+    assert not (tmp_path / "house2-trajectories").exists()
+    finished = [json.loads(p.read_text()) for p in (staging / "pano/shards").glob("*.json")]
+    assert finished
+    listed = {rel for r in finished for rel in r["files"]}
+    for path in staging.rglob("*"):
+        rel = path.relative_to(staging).as_posix()
+        if path.is_file() and rel.startswith(("data/", "raw/")):
+            assert rel in listed or rel.endswith(".partial"), rel
+    time.sleep(0.2)  # a killed build's workers die with it (PR_SET_PDEATHSIG): let them go
+    capsys.readouterr()
+    assert main([*ARGS, "--out", str(tmp_path), "--workers", "1"]) == 0
+    assert f"resuming from {len(finished)} finished shard(s)" in capsys.readouterr().out
+    assert content(tmp_path / "house2-trajectories") == content(
+        reference / "house2-trajectories")
+    assert content(tmp_path / "house2-panoramas") == content(reference / "house2-panoramas")
+    assert not staging.exists() and not list(tmp_path.glob(".*"))
+
+
+def test_a_second_build_into_the_same_root_is_refused(tmp_path):
+    root = tmp_path / "house2-trajectories"
+    with locked([root]):  # as a running build holds it
+        result = subprocess.run([sys.executable, "-m", "pano_dataset.cli", *ARGS, "--out",
+                                 str(tmp_path)], capture_output=True, text=True)
+        assert result.returncode == 2
+        assert "another build is writing" in result.stderr and str(root) in result.stderr
+        assert f"pid {os.getpid()}" in result.stderr
+        assert "Traceback" not in result.stderr
+        assert not root.exists() and not (tmp_path / ".house2-trajectories.partial").exists()
+    assert not list(tmp_path.glob(".*.lock"))
+
+
+def test_a_staging_folder_of_another_config_is_not_resumed(tmp_path, reference, capsys):
+    staging = tmp_path / ".house2-trajectories.partial"
+    (staging / "pano").mkdir(parents=True)
+    (staging / "pano" / "build.json").write_text(json.dumps({"config_sha256": "other"}))
+    (staging / "data").mkdir()
+    (staging / "data" / "stale.parquet").write_text("from another build")
+    assert main([*ARGS, "--out", str(tmp_path)]) == 0
+    assert "resuming" not in capsys.readouterr().out
+    assert content(tmp_path / "house2-trajectories") == content(
+        reference / "house2-trajectories")
