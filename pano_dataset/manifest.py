@@ -53,12 +53,15 @@ def _hash_array(h, arr) -> None:
             h.update(t.field(k).name.encode())
             _hash_array(h, arr.field(k))
     elif pa.types.is_list(t) or pa.types.is_large_list(t) or pa.types.is_fixed_size_list(t):
-        lengths = arr.value_lengths().to_numpy(zero_copy_only=False)
-        h.update(np.asarray(lengths, np.int64).tobytes())
+        lengths = np.asarray(arr.value_lengths().to_numpy(zero_copy_only=False), np.int64)
+        if len(lengths) and (lengths == lengths[0]).all():  # e.g. an image's rows: n x W
+            h.update(np.array([-1, len(lengths), lengths[0]], np.int64).tobytes())
+        else:
+            h.update(lengths.tobytes())
         _hash_array(h, arr.flatten())
     elif pa.types.is_integer(t) or pa.types.is_floating(t) or pa.types.is_boolean(t):
         h.update(str(t).encode())
-        h.update(np.ascontiguousarray(arr.to_numpy(zero_copy_only=False)).tobytes())
+        h.update(np.ascontiguousarray(arr.to_numpy(zero_copy_only=False)))
     else:  # strings, binaries and anything else: by value
         for v in arr.to_pylist():
             b = b"\0" if v is None else (v if isinstance(v, bytes) else repr(v).encode())

@@ -3,21 +3,21 @@ through lerobot's own code.
 
 lerobot 0.4.4's ``add_frame``/``save_episode`` path costs about twice a 128² render per frame
 (a temporary PNG file per image at compression 6, a Hugging Face ``datasets`` round trip and
-fingerprint per episode, ``embed_images`` one row at a time), and it writes from one process.
-Here each shard's worker writes its own ``data/chunk-CCC/file-FFF.parquet`` with lerobot's exact
-arrow schema (``get_hf_features_from_features``), one row group per episode as lerobot does,
-PNG bytes encoded once (and shared with the raw log), and per-episode stats from lerobot's own
-``get_feature_stats`` on the same samples ``compute_episode_stats`` takes. The main process then
-writes ``meta/`` with ``LeRobotDatasetMetadata`` (info, tasks, the episodes table and the stats
-aggregated by ``aggregate_stats``, episode by episode, as ``save_episode`` does).
-``tests/test_writer.py`` checks that the stock ``LeRobotDataset`` loads these files exactly as it
-loads files from lerobot's own writer. See docs/dataset-format.md.
+fingerprint per episode, ``embed_images`` one row at a time, stats over float64 copies of
+every sampled pixel), and it writes from one process. Here each shard's worker writes its own
+``data/chunk-CCC/file-FFF.parquet`` in lerobot's exact arrow schema
+(``get_hf_features_from_features``), one row group per episode as lerobot does (zstd, not
+snappy), PNG bytes encoded once (and shared with the raw log), and lerobot's per-episode stats
+(image and depth stats from value counts: the same numbers). The main process then writes
+``meta/`` with ``LeRobotDatasetMetadata`` (info, tasks, the episodes table, and the stats
+aggregated by ``aggregate_stats`` episode by episode, as ``save_episode`` does).
+``tests/test_writer.py`` checks that the stock ``LeRobotDataset`` loads these files exactly as
+it loads files from lerobot's own writer. See docs/dataset-format.md.
 """
 
 from __future__ import annotations
 
 import hashlib
-import json
 import os
 import shutil
 from pathlib import Path
@@ -27,6 +27,9 @@ import numpy as np
 from .features import FPS, TASK, features, png_bytes
 
 CHUNK_FILES = 1000  # lerobot's chunks_size: files per data/chunk-CCC folder
+# parquet codec of the data files: zstd without dictionaries writes house1's 128² frames 15 %
+# smaller and 30 % faster than lerobot's snappy with dictionaries (docs/dataset-format.md)
+COMPRESSION = "zstd"
 
 
 def data_file(number: int) -> str:
@@ -41,31 +44,71 @@ def lerobot_features(kind: str, resolution: int) -> dict:
     return {**features(kind, resolution), **DEFAULT_FEATURES}
 
 
-def _image_stats(images: np.ndarray) -> dict:
-    """Stats of an episode's (N, H, W, 3) uint8 images, sampled, downsampled and normalized
-    as lerobot's ``compute_episode_stats`` does with the image files."""
-    from lerobot.datasets.compute_stats import (
-        DEFAULT_QUANTILES,
-        auto_downsample_height_width,
-        get_feature_stats,
-        sample_indices,
-    )
+def _counted_stats(counts: list[np.ndarray], dtype, axis, keepdims: bool, sample_count: int,
+                   shape: tuple) -> dict:
+    """lerobot's ``get_feature_stats`` of an unsigned 8/16-bit array, from the count of each
+    value per channel (``counts[c][v]``): the same numbers its ``RunningQuantileStats`` gets
+    from the array itself (float64 sums of integers are exact; ``x**2`` wraps in the array's
+    dtype as lerobot's does; its histogram bins each value by the same edges), without the
+    float64 copies and sorts of millions of samples that make up most of a frame's writing
+    cost at 128² and above."""
+    from lerobot.datasets.compute_stats import RunningQuantileStats, _reshape_stats_by_axis
 
-    sampled = np.stack([auto_downsample_height_width(images[k].transpose(2, 0, 1))
-                        for k in sample_indices(len(images))])
-    stats = get_feature_stats(sampled, axis=(0, 2, 3), keepdims=True,
-                              quantile_list=DEFAULT_QUANTILES)
+    levels = np.arange(len(counts[0]), dtype=np.int64)
+    squares = (levels * levels) % len(levels)
+    present = [np.flatnonzero(c) for c in counts]
+    n = int(counts[0].sum())
+    rs = RunningQuantileStats()
+    rs._count = n
+    rs._min = np.array([p[0] for p in present], dtype)
+    rs._max = np.array([p[-1] for p in present], dtype)
+    rs._mean = np.array([float(int(levels[p] @ c[p])) for p, c in zip(present, counts,
+                                                                        strict=True)]) / n
+    rs._mean_of_squares = np.array([float(int(squares[p] @ c[p])) for p, c in
+                                    zip(present, counts, strict=True)]) / n
+    rs._bin_edges = [np.linspace(rs._min[i] - 1e-10, rs._max[i] + 1e-10,
+                                 rs._num_quantile_bins + 1) for i in range(len(counts))]
+    rs._histograms = [np.histogram(levels[p], bins=e, weights=c[p].astype(np.float64))[0]
+                      for p, c, e in zip(present, counts, rs._bin_edges, strict=True)]
+    stats = rs.get_statistics()
+    stats["count"] = np.array([sample_count])
+    return _reshape_stats_by_axis(stats, axis, keepdims, shape)
+
+
+def _image_stats(images: np.ndarray) -> dict:
+    """lerobot's stats of an episode's (N, H, W, 3) uint8 images: the frames and downsampling
+    ``compute_episode_stats`` takes from its image files, normalized to [0, 1]."""
+    from lerobot.datasets.compute_stats import auto_downsample_height_width, sample_indices
+
+    counts = [np.zeros(256, np.int64) for _ in range(3)]
+    shape = None
+    for k in sample_indices(len(images)):
+        img = auto_downsample_height_width(images[k].transpose(2, 0, 1))
+        shape = img.shape
+        for c in range(3):
+            counts[c] += np.bincount(img[c].ravel(), minlength=256)
+    n = len(sample_indices(len(images)))
+    stats = _counted_stats(counts, np.uint8, (0, 2, 3), True, n, (n, *shape))
     return {k: v if k == "count" else np.squeeze(v / 255.0, axis=0) for k, v in stats.items()}
 
 
+def _depth_stats(depth: np.ndarray) -> dict:
+    """lerobot's stats of an episode's (N, H, W, 1) uint16 depth: over every pixel."""
+    counts = [np.bincount(depth.ravel(), minlength=65536)]
+    return _counted_stats(counts, np.uint16, 0, False, len(depth), depth.shape)
+
+
 def episode_stats(columns: dict[str, np.ndarray], feats: dict) -> dict:
-    """lerobot's per-episode stats of an episode's columns (images as uint8 arrays)."""
+    """lerobot's per-episode stats of an episode's columns (images as uint8 arrays): its own
+    ``compute_episode_stats`` for the small columns, value counts for images and depth."""
     from lerobot.datasets.compute_stats import compute_episode_stats
 
-    images = {k for k, ft in feats.items() if ft["dtype"] == "image"}
-    stats = compute_episode_stats({k: v for k, v in columns.items() if k not in images},
-                                  {k: ft for k, ft in feats.items() if k not in images})
-    stats.update({k: _image_stats(columns[k]) for k in images})
+    special = {k: (_image_stats if ft["dtype"] == "image" else _depth_stats)
+               for k, ft in feats.items()
+               if ft["dtype"] == "image" or (ft["dtype"] == "uint16" and len(ft["shape"]) == 3)}
+    stats = compute_episode_stats({k: v for k, v in columns.items() if k not in special},
+                                  {k: ft for k, ft in feats.items() if k not in special})
+    stats.update({k: fn(columns[k]) for k, fn in special.items()})
     return {k: stats[k] for k in feats if k in stats}  # lerobot's order: the features'
 
 
@@ -101,8 +144,8 @@ class DataFile:
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self.features = lerobot_features(kind, resolution)
         self.schema = get_hf_features_from_features(self.features).arrow_schema
-        self._writer = pq.ParquetWriter(self.partial, schema=self.schema, compression="snappy",
-                                        use_dictionary=True)
+        self._writer = pq.ParquetWriter(self.partial, schema=self.schema, compression=COMPRESSION,
+                                        use_dictionary=False)
         self._values = hashlib.sha256()
         self.episode = first_episode
         self.index = first_index
@@ -220,7 +263,3 @@ def write_dataset(root: Path, repo_id: str, kind: str, resolution: int, episodes
     data.close()
     write_meta(root, repo_id, kind, resolution, records, n_train)
     return sum(r["length"] for r in records)
-
-
-def read_records(path: Path) -> dict:
-    return json.loads(Path(path).read_text())

@@ -14,10 +14,10 @@ from pano_dataset.writer import DataFile, write_dataset, write_meta
 RES = 32
 
 
-def _episodes(kind: str, lengths: list[int]) -> list[list[dict]]:
+def _episodes(kind: str, lengths: list[int], res: int = RES) -> list[list[dict]]:
     """Textured-looking random frames (smooth gradients plus noise: PNG has work to do)."""
     rng = np.random.default_rng(7)
-    yy, xx = np.mgrid[0:RES, 0:RES]
+    yy, xx = np.mgrid[0:res, 0:res]
     out = []
     for e, n in enumerate(lengths):
         frames = []
@@ -25,7 +25,7 @@ def _episodes(kind: str, lengths: list[int]) -> list[list[dict]]:
             base = (xx * (3 + e) + yy * (2 + k)) % 256
             rgb = np.stack([base, 255 - base, (base * 7) % 256], -1).astype(np.uint8)
             rgb = np.clip(rgb + rng.integers(0, 12, rgb.shape), 0, 255).astype(np.uint8)
-            depth = rng.integers(0, 9000, (RES, RES), dtype=np.uint16)
+            depth = rng.integers(0, 9000, (res, res), dtype=np.uint16)
             pose = Pose2D(float(rng.uniform(-3, 3)), float(rng.uniform(-3, 3)),
                           float(rng.uniform(-3, 3)))
             if kind == "trajectories":
@@ -38,11 +38,11 @@ def _episodes(kind: str, lengths: list[int]) -> list[list[dict]]:
     return out
 
 
-def _stock(root, repo_id, kind, episodes, n_train):
+def _stock(root, repo_id, kind, episodes, n_train, res):
     """The same frames through lerobot 0.4.4's own writer."""
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
-    ds = LeRobotDataset.create(repo_id, fps=10, features=features(kind, RES), root=root,
+    ds = LeRobotDataset.create(repo_id, fps=10, features=features(kind, res), root=root,
                                use_videos=False)
     for frames in episodes:
         for f in frames:
@@ -64,15 +64,19 @@ def _assert_same_stats(a: dict, b: dict) -> None:
                                           err_msg=f"{key}/{stat}")
 
 
-@pytest.mark.parametrize("kind,lengths", [("trajectories", [5, 17, 2, 9]),
-                                          ("panoramas", [8, 8, 8])])
-def test_stock_loader_sees_the_same_dataset_as_from_lerobots_writer(tmp_path, kind, lengths):
+@pytest.mark.parametrize("kind,lengths,res", [
+    ("trajectories", [5, 17, 2, 9, 130], RES),  # 130 frames: lerobot samples 100 for stats
+    ("panoramas", [8, 8, 8], RES),
+    ("trajectories", [3, 4], 320),  # >= 300 px: lerobot downsamples images for their stats
+])
+def test_stock_loader_sees_the_same_dataset_as_from_lerobots_writer(tmp_path, kind, lengths,
+                                                                      res):
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
-    episodes = _episodes(kind, lengths)
+    episodes = _episodes(kind, lengths, res)
     n_train = len(lengths) - 1
-    _stock(tmp_path / "stock", "t/stock", kind, episodes, n_train)
-    write_dataset(tmp_path / "pano", "t/pano", kind, RES, iter(episodes), n_train)
+    _stock(tmp_path / "stock", "t/stock", kind, episodes, n_train, res)
+    write_dataset(tmp_path / "pano", "t/pano", kind, res, iter(episodes), n_train)
     stock = LeRobotDataset("t/stock", root=tmp_path / "stock")
     ours = LeRobotDataset("t/pano", root=tmp_path / "pano")
 
