@@ -15,6 +15,7 @@ from __future__ import annotations
 import collections
 import io
 import itertools
+import json
 import math
 import shutil
 import time
@@ -29,7 +30,7 @@ from .errors import PanoError
 from .executor import Executor, LocalExecutor
 from .jobs import panorama_shard, plan_goal, scene_and_map, starts_rng, trajectory_shard, world
 from .manifest import read_manifest, write_episodes, write_manifest, write_scene
-from .shards import Shard, goal_ranges, layout
+from .shards import Shard, goal_ranges, layout, read_records, record_path
 from .staging import finish, locked, open_staging
 
 PROBE_GOALS = 8  # goals whose first trajectories are planned to estimate frames/trajectory
@@ -184,34 +185,36 @@ def dir_size(root: Path) -> int:
     return sum(p.stat().st_size for p in root.rglob("*") if p.is_file())
 
 
-def _kind_rows(records: dict[int, dict]) -> tuple[list, list, dict, collections.Counter]:
-    """Episode records, episode rows, file digests and rejections of finished shards, in
-    shard order."""
-    episodes, rows, files, rejections = [], [], {}, collections.Counter()
-    for n in sorted(records):
-        r = records[n]
-        episodes += r["episodes"]
-        rows += r["rows"]
-        files.update(r["files"])
-        rejections.update(r["rejections"])
-    return episodes, rows, files, rejections
-
-
-def _assemble(config: BuildConfig, plan: KindPlan, staging: Path, records: dict[int, dict],
+def _assemble(config: BuildConfig, plan: KindPlan, staging: Path, shards: int,
               seconds: float, panoramas: dict | None) -> KindResult:
-    """Write a kind's metadata and pano's files from its shards' records, then the manifest
-    (last), and make the staging folder the root."""
+    """Write a kind's metadata and pano's files from its shards' records (read back from the
+    staging folder one at a time), then the manifest (last), and make the staging folder the
+    root."""
     from .writer import write_meta
 
     kind, root = plan.kind, plan.root
-    episodes, rows, files, rejections = _kind_rows(records)
+    numbers = sorted(read_records(staging))
+    if numbers != list(range(shards)):
+        raise PanoError(f"{staging}: shards {sorted(set(range(shards)) - set(numbers))} are "
+                        "missing; run the same command again")
+    rows, files, rejections = [], {}, collections.Counter()
+    for n in numbers:
+        record = json.loads(record_path(staging, n).read_text())
+        rows += record["rows"]
+        files.update(record["files"])
+        rejections.update(record["rejections"])
+
+    def episodes():
+        for n in numbers:
+            yield from json.loads(record_path(staging, n).read_text())["episodes"]
+
     n_train = sum(r["split"] == "train" for r in rows)
     assert all(r["split"] == "train" for r in rows[:n_train]), "train episodes must come first"
-    write_meta(staging, config.repo_id(kind), kind, config.resolution, episodes, n_train)
+    frames = write_meta(staging, config.repo_id(kind), kind, config.resolution, episodes(),
+                        n_train)
     scene, navmap = scene_and_map(config.env, config.robot)
     write_episodes(staging, rows)
     write_scene(staging, scene, navmap)
-    frames = sum(e["length"] for e in episodes)
     manifest = {
         "dataset_version": FORMAT_VERSION, "kind": kind, "env": config.env,
         "repo_id": config.repo_id(kind), "generator": generator_info(),
@@ -222,7 +225,7 @@ def _assemble(config: BuildConfig, plan: KindPlan, staging: Path, records: dict[
                    "rejected": sum(rejections.values()), "rejections": dict(rejections)},
         "raw_logs": {"written": config.raw, "files": sum(rel.startswith("raw/")
                                                          for rel in files)},
-        "shards": len(records),
+        "shards": shards,
     }
     if panoramas is not None:
         manifest["panoramas"] = panoramas
@@ -233,77 +236,101 @@ def _assemble(config: BuildConfig, plan: KindPlan, staging: Path, records: dict[
                       dir_size(root), seconds)
 
 
-def _wait(futures: dict, bar, frames_of) -> dict[int, dict]:
-    """The records of submitted shards, in shard order, as they finish."""
-    records = {}
-    for n in sorted(futures):
-        records[n] = _result(futures[n])
-        bar.update(frames_of(records[n]))
-    return records
+def _counts(record: dict) -> tuple[int, int]:
+    """(episodes, frames) of a shard's record."""
+    return len(record["episodes"]), sum(e["length"] for e in record["episodes"])
 
 
-def _record_frames(record: dict) -> int:
-    return sum(e["length"] for e in record["episodes"])
+class _Kind:
+    """One kind being built: its staging folder, finished shards, shards in flight, bar."""
+
+    def __init__(self, config: BuildConfig, plan: KindPlan, shards: int, log) -> None:
+        from tqdm import tqdm
+
+        self.plan, self.shards = plan, shards
+        self.staging, done = open_staging(plan.root, config.config_sha256(plan.kind))
+        if done:
+            log(f"{config.repo_id(plan.kind)}: resuming from {len(done)} finished shard(s)")
+        self.done = {n: _counts(r) for n, r in done.items()}
+        total = config.goals if plan.kind == "panoramas" else config.episodes
+        self.bar = tqdm(total=total, desc=f"{config.env}-{plan.kind}", unit="ep",
+                        dynamic_ncols=True, delay=0.5)
+        self.bar.update(sum(e for e, _ in self.done.values()))
+        self.frames = sum(f for _, f in self.done.values())
+        self.inflight: collections.deque = collections.deque()
+        self.t0 = time.time()
+
+    def collect(self, block: bool = True, keep: int = 0) -> None:
+        """Take in finished shards, oldest first, until ``keep`` are left in flight (waiting
+        for them if ``block``, else only those done)."""
+        while len(self.inflight) > keep and (block or self.inflight[0][1].done()):
+            n, future = self.inflight.popleft()
+            self.done[n] = _counts(_result(future))
+            self.bar.update(self.done[n][0])
+            self.frames += self.done[n][1]
+            elapsed = max(time.time() - self.t0, 1e-9)
+            self.bar.set_postfix_str(f"{self.frames / elapsed:.0f} frames/s", refresh=False)
+
+    def assemble(self, config: BuildConfig, panoramas: dict | None) -> KindResult:
+        self.collect()
+        self.bar.close()
+        return _assemble(config, self.plan, self.staging, self.shards, time.time() - self.t0,
+                         panoramas)
 
 
 def _run(config: BuildConfig, plans: list[KindPlan], ex: Executor, log) -> list[KindResult]:
-    """Submit every unfinished shard, then write each kind as its shards come in."""
-    from tqdm import tqdm
+    """Run every unfinished shard and write each kind as soon as its shards are in.
 
-    t0 = time.time()
+    Panoramas shards (a few) are queued first. Trajectories shards need the frame counts of
+    all earlier goals (their global frame indices), so goals are planned in order, a window of
+    shards ahead of the renders, and at most that window of shards is in flight: the main
+    process holds a bounded amount of plans and futures whatever the episode count.
+    """
+    results: dict[str, KindResult] = {p.kind: KindResult(p.kind, p.root, "up to date")
+                                      for p in plans if p.action == "up to date"}
     todo = {p.kind: p for p in plans if p.action != "up to date"}
-    staged = {k: open_staging(p.root, config.config_sha256(k)) for k, p in todo.items()}
-    for k, (_, records) in staged.items():
-        if records:
-            log(f"{config.repo_id(k)}: resuming from {len(records)} finished shard(s)")
-    futures: dict[str, dict] = {k: {} for k in todo}
-    if "panoramas" in todo:  # small renders, queued first: the writer of meta/ starts early
-        staging, done = staged["panoramas"]
-        for shard in layout("panoramas", config.goals, [1] * config.goals, [8] * config.goals):
-            if shard.number not in done:
-                futures["panoramas"][shard.number] = ex.submit(panorama_shard, config, shard,
-                                                               staging)
-    trajectory_frames = 0
+    window = 4 * config.workers
+    panoramas = todo.get("panoramas")
+    if panoramas is not None:
+        shards = layout("panoramas", config.goals, [1] * config.goals, [8] * config.goals)
+        panoramas = _Kind(config, panoramas, len(shards), log)
+        panoramas.inflight.extend((s.number, ex.submit(panorama_shard, config, s,
+                                                       panoramas.staging))
+                                  for s in shards if s.number not in panoramas.done)
+
+    def panoramas_done(block: bool) -> None:
+        if panoramas is not None and "panoramas" not in results:
+            panoramas.collect(block)
+            if not panoramas.inflight:
+                results["panoramas"] = panoramas.assemble(config, None)
+
     if "trajectories" in todo:
-        staging, done = staged["trajectories"]
         ranges = goal_ranges("trajectories", config.goals)
-        planning = {g: ex.submit(plan_goal, config, g) for n, r in enumerate(ranges)
-                    if n not in done for g in r}
-        episode, index = 0, 0
-        bar = tqdm(total=config.goals, desc=f"{config.env}-trajectories planning", unit="goal",
-                   dynamic_ncols=True)
-        for n, r in enumerate(ranges):
-            if n in done:
-                record = done[n]
-                bar.update(len(r))
+        traj = _Kind(config, todo["trajectories"], len(ranges), log)
+        planning: dict[int, list] = {}
+        episode = index = 0
+        for n, goals in enumerate(ranges):
+            for m in range(n, min(n + window, len(ranges))):  # plan a window ahead
+                if m not in traj.done and m not in planning:
+                    planning[m] = [ex.submit(plan_goal, config, g, traj.staging)
+                                   for g in ranges[m]]
+            if n in traj.done:
+                episodes, frames = traj.done[n]
             else:
-                goal_plans = [_result(planning.pop(g)) for g in r]
-                shard = Shard("trajectories", n, r, episode, index)
-                futures["trajectories"][n] = ex.submit(trajectory_shard, config, shard,
-                                                       goal_plans, staging)
-                record = {"episodes": [{"length": len(t.actions)} for p in goal_plans
-                                       for t in p.trajectories]}
-                bar.update(len(r))
-            episode += len(record["episodes"])
-            index += _record_frames(record)
-        bar.close()
-        trajectory_frames = index
-    results, panoramas = [], None
-    for p in plans:
-        if p.action == "up to date":
-            results.append(KindResult(p.kind, p.root, "up to date"))
-        else:
-            staging, done = staged[p.kind]
-            total = 8 * config.goals if p.kind == "panoramas" else trajectory_frames
-            with tqdm(total=total, desc=f"{config.env}-{p.kind}", unit="frame", unit_scale=True,
-                      dynamic_ncols=True) as bar:
-                bar.update(sum(_record_frames(r) for r in done.values()))
-                records = {**done, **_wait(futures[p.kind], bar, _record_frames)}
-            results.append(_assemble(config, p, staging, records, time.time() - t0,
-                                     panoramas))
-        if p.kind == "panoramas":
-            panoramas = panoramas_reference(p.root)
-    return results
+                frames = sum(_result(f) for f in planning.pop(n))
+                episodes = sum(config.episodes_per_goal()[g] for g in goals)
+                shard = Shard("trajectories", n, goals, episode, index)
+                traj.inflight.append((n, ex.submit(trajectory_shard, config, shard,
+                                                   traj.staging)))
+                traj.collect(keep=window)
+            episode += episodes
+            index += frames
+            panoramas_done(block=False)
+        panoramas_done(block=True)
+        ref = panoramas_reference(config.root("panoramas"))
+        results["trajectories"] = traj.assemble(config, ref)
+    panoramas_done(block=True)
+    return [results[p.kind] for p in plans]
 
 
 def _result(future):

@@ -24,10 +24,11 @@ from .features import ACTION_NAMES, FRAME_NS, frame, png_bytes, trajectory_frame
 from .goals import Goal, sample_goals
 from .manifest import file_sha256
 from .navmap import NavMap
+from .pose import Pose2D
 from .rawlog import RawLogWriter
 from .scenes import load_scene
-from .shards import Shard, write_record
-from .simulator import Simulator, panorama_poses
+from .shards import Shard, plan_path, write_record
+from .simulator import Action, Simulator, panorama_poses
 from .writer import DataFile
 
 _STREAM_GOALS, _STREAM_STARTS = 1, 2  # seed streams: np.random.default_rng([seed, stream, ...])
@@ -79,14 +80,62 @@ class GoalPlan:
     trajectories: list[Trajectory]
     rejections: Counter
 
+    @property
+    def frames(self) -> int:
+        return sum(len(t.actions) for t in self.trajectories)
 
-def plan_goal(config: BuildConfig, g: int) -> GoalPlan:
+    def save(self, path: Path) -> None:
+        """As an ``.npz`` of plain arrays (no pickle), written as ``.partial`` then renamed."""
+        ts = self.trajectories
+        arrays = {
+            "poses": np.array([(p.x, p.y, p.yaw) for t in ts for p in t.poses], np.float64),
+            "actions": np.array([int(a) for t in ts for a in t.actions], np.int8),
+            "lengths": np.array([len(t.actions) for t in ts], np.int64),
+            "ends": np.array([(t.end.x, t.end.y, t.end.yaw) for t in ts],
+                             np.float64).reshape(-1, 3),
+            "scalars": np.array([[t.geodesic, t.plan_length, t.retries] for t in ts],
+                                np.float64).reshape(-1, 3),
+            "plans": np.concatenate([t.plan for t in ts]) if ts else np.zeros((0, 2)),
+            "plan_lengths": np.array([len(t.plan) for t in ts], np.int64),
+            "rejections": np.array(json.dumps(dict(self.rejections))),
+        }
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_name(path.name + ".partial")
+        with open(tmp, "wb") as f:
+            np.savez(f, **arrays)
+        os.replace(tmp, path)
+
+    @classmethod
+    def load(cls, path: Path, goal: Goal) -> GoalPlan:
+        with np.load(path, allow_pickle=False) as z:
+            a = {k: z[k] for k in z.files}
+        cuts = np.cumsum(a["lengths"])[:-1]
+        plan_cuts = np.cumsum(a["plan_lengths"])[:-1]
+        trajectories = [
+            Trajectory(goal, [Pose2D.from_array(p) for p in poses],
+                       [Action(int(x)) for x in actions], Pose2D.from_array(end),
+                       float(geodesic), float(plan_length), int(retries), plan)
+            for poses, actions, end, (geodesic, plan_length, retries), plan in zip(
+                np.split(a["poses"], cuts), np.split(a["actions"], cuts), a["ends"],
+                a["scalars"], np.split(a["plans"], plan_cuts), strict=True)
+        ] if len(a["lengths"]) else []
+        return cls(goal.index, trajectories, Counter(json.loads(str(a["rejections"]))))
+
+
+def plan_goal(config: BuildConfig, g: int, staging: Path | None = None) -> GoalPlan | int:
+    """Goal ``g``'s trajectories, planned and executed; with ``staging``, saved there for its
+    shard's render job and only their frame count returned (jobs pass files, not big
+    arguments: a broken pool cannot then hang on a full pipe)."""
     _, navmap, sim, goals = world(config)
     rejections: Counter = Counter()
     trajectories = expert_trajectories(sim, navmap, goals[g], config.episodes_per_goal()[g],
                                        starts_rng(config, g), rejections,
                                        factor=PLANNER["factor"])
-    return GoalPlan(g, trajectories, rejections)
+    plan = GoalPlan(g, trajectories, rejections)
+    if staging is None:
+        return plan
+    plan.save(plan_path(staging, g))
+    return plan.frames
 
 
 def raw_metadata(config: BuildConfig) -> dict[str, dict[str, str]]:
@@ -134,6 +183,8 @@ def _write_shard(config: BuildConfig, shard: Shard, staging: Path, episodes, row
     record = {"shard": shard.to_dict(), "episodes": records, "rows": rows, "files": files,
               "rejections": dict(rejections)}
     write_record(staging, shard, record)
+    for g in shard.goals if shard.kind == "trajectories" else ():
+        plan_path(staging, g).unlink(missing_ok=True)  # rendered: the record has all of it
     return record
 
 
@@ -171,11 +222,11 @@ def panorama_shard(config: BuildConfig, shard: Shard, staging: Path) -> dict:
                         [log.path] if log else [], log)
 
 
-def trajectory_shard(config: BuildConfig, shard: Shard, plans: list[GoalPlan],
-                     staging: Path) -> dict:
-    """Render and write a shard's planned trajectories (the view before each action, and the
-    action); with raw logs, one MCAP file per episode."""
-    _, _, sim, _ = world(config)
+def trajectory_shard(config: BuildConfig, shard: Shard, staging: Path) -> dict:
+    """Render and write a shard's planned trajectories (``plan_goal`` saved them; the view
+    before each action, and the action); with raw logs, one MCAP file per episode."""
+    _, _, sim, goals = world(config)
+    plans = [GoalPlan.load(plan_path(staging, g), goals[g]) for g in shard.goals]
     trajectories = [t for p in plans for t in p.trajectories]
 
     def episodes():

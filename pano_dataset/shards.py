@@ -19,6 +19,7 @@ from pathlib import Path
 PANORAMA_GOALS = 125  # goals per panoramas shard: 1000 frames, one raw log file
 TRAJECTORY_GOALS = 1  # goals per trajectories shard: its ~10 trajectories (~1,200 frames)
 RECORDS = "pano/shards"
+PLANS = "pano/plans"  # a goal's planned trajectories, from its plan job to its shard's job
 
 
 @dataclass(frozen=True)
@@ -53,6 +54,10 @@ def layout(kind: str, goals: int, episodes_per_goal: list[int],
 
 def record_path(staging: Path, number: int) -> Path:
     return Path(staging) / RECORDS / f"{number:05d}.json"
+
+
+def plan_path(staging: Path, goal: int) -> Path:
+    return Path(staging) / PLANS / f"goal-{goal:06d}.npz"
 
 
 def write_record(staging: Path, shard: Shard, record: dict) -> None:

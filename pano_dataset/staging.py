@@ -22,7 +22,7 @@ import shutil
 from pathlib import Path
 
 from .errors import PanoError
-from .shards import RECORDS, read_records
+from .shards import PLANS, RECORDS, read_records
 
 BUILD = "pano/build.json"  # in a staging folder: the config it is being built for
 
@@ -111,7 +111,8 @@ def open_staging(root: Path, config_sha256: str) -> tuple[Path, dict[int, dict]]
 def finish(staging: Path, root: Path) -> None:
     """Drop the build's bookkeeping and make the staging folder the root (replacing an old
     root whole, for ``--overwrite``)."""
-    shutil.rmtree(staging / RECORDS, ignore_errors=True)
+    for folder in (RECORDS, PLANS):
+        shutil.rmtree(staging / folder, ignore_errors=True)
     (staging / BUILD).unlink(missing_ok=True)
     if root.exists():
         shutil.rmtree(root)

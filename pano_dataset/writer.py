@@ -216,11 +216,11 @@ class DataFile:
         self.partial.unlink(missing_ok=True)
 
 
-def write_meta(root: Path, repo_id: str, kind: str, resolution: int, episodes: list[dict],
-               n_train: int) -> None:
-    """``meta/`` for the data files of ``root`` from their episode records (in episode order),
-    with lerobot's own metadata writer; then the train/test split, which lerobot resets:
-    episodes [0, n_train) are train."""
+def write_meta(root: Path, repo_id: str, kind: str, resolution: int, episodes,
+               n_train: int) -> int:
+    """``meta/`` for the data files of ``root`` from their episode records (an iterable, in
+    episode order), with lerobot's own metadata writer; then the train/test split, which
+    lerobot resets: episodes [0, n_train) are train. Returns the number of frames."""
     from lerobot.datasets.compute_stats import aggregate_stats
     from lerobot.datasets.lerobot_dataset import LeRobotDatasetMetadata
     from lerobot.datasets.utils import flatten_dict, write_info, write_stats
@@ -233,21 +233,23 @@ def write_meta(root: Path, repo_id: str, kind: str, resolution: int, episodes: l
     meta = LeRobotDatasetMetadata.create(repo_id, fps=FPS, features=features(kind, resolution),
                                          root=tmp, use_videos=False)
     meta.save_episode_tasks([TASK])
-    stats = None
+    stats, count, frames = None, 0, 0
     for record in episodes:
         ep_stats = _from_json(record["stats"])
         row = {k: v for k, v in record.items() if k != "stats"}
         meta._save_episode_metadata({**row, **flatten_dict({"stats": ep_stats})})
         stats = ep_stats if stats is None else aggregate_stats([stats, ep_stats])
+        count += 1
+        frames += record["length"]
     meta._close_writer()
-    meta.info.update(total_episodes=len(episodes),
-                     total_frames=sum(r["length"] for r in episodes), total_tasks=1,
-                     splits={"train": f"0:{n_train}", "test": f"{n_train}:{len(episodes)}"})
+    meta.info.update(total_episodes=count, total_frames=frames, total_tasks=1,
+                     splits={"train": f"0:{n_train}", "test": f"{n_train}:{count}"})
     write_info(meta.info, tmp)
     if stats is not None:
         write_stats(stats, tmp)
     os.replace(tmp / "meta", root / "meta")
     tmp.rmdir()
+    return frames
 
 
 def write_dataset(root: Path, repo_id: str, kind: str, resolution: int, episodes,
@@ -261,5 +263,4 @@ def write_dataset(root: Path, repo_id: str, kind: str, resolution: int, episodes
         data.abort()
         raise
     data.close()
-    write_meta(root, repo_id, kind, resolution, records, n_train)
-    return sum(r["length"] for r in records)
+    return write_meta(root, repo_id, kind, resolution, records, n_train)

@@ -1,6 +1,6 @@
 """Benchmark: what a trajectories build costs beyond rendering, per frame and end to end.
 
-    python pipelines/bench_build.py [--env house1] [--goals 2] [--resolutions 64 128 256]
+    python pipelines/bench_build.py [--env house1] [--goals 4] [--resolutions 64 128 256]
                                     [--workers 1 N]
 
 1. The per-frame split on one worker (one process, each stage timed alone on the same
@@ -122,7 +122,7 @@ def end_to_end(env: str, goals: int, resolution: int, workers: int) -> dict:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--env", default="house1", choices=list(BUILTIN))
-    parser.add_argument("--goals", type=int, default=2, help="goals (x10 trajectories)")
+    parser.add_argument("--goals", type=int, default=4, help="goals (x10 trajectories)")
     parser.add_argument("--resolutions", type=int, nargs="+", default=[64, 128, 256])
     parser.add_argument("--workers", type=int, nargs="+", default=[1, os.cpu_count() or 1])
     parser.add_argument("--skip-split", action="store_true")

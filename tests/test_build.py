@@ -264,3 +264,19 @@ def test_no_raw_skips_the_logs(tmp_path):
     assert not (root / "raw").exists()
     assert manifest(root)["raw_logs"] == {"written": False, "files": 0}
     assert manifest(root)["config"]["raw_logs"] is False
+
+
+def test_a_goal_plan_survives_its_file_exactly(tmp_path):
+    from pano_dataset.jobs import GoalPlan, plan_goal, world
+
+    config = BuildConfig(env="house2", scene_sha256=load_scene("house2").sha256,
+                         **preset_values("tiny", "house2"))
+    plan = plan_goal(config, 1)
+    plan.save(tmp_path / "p.npz")
+    back = GoalPlan.load(tmp_path / "p.npz", world(config)[3][1])
+    assert back.rejections == plan.rejections and back.goal == plan.goal
+    assert len(back.trajectories) == len(plan.trajectories) == 2
+    for a, b in zip(back.trajectories, plan.trajectories, strict=True):
+        assert a.poses == b.poses and a.actions == b.actions and a.end == b.end
+        assert (a.geodesic, a.plan_length, a.retries) == (b.geodesic, b.plan_length, b.retries)
+        assert a.goal == b.goal and np.array_equal(a.plan, b.plan)
