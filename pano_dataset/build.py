@@ -30,7 +30,7 @@ from .errors import PanoError
 from .executor import Executor, LocalExecutor
 from .jobs import panorama_shard, plan_goal, scene_and_map, starts_rng, trajectory_shard, world
 from .manifest import read_manifest, write_episodes, write_manifest, write_scene
-from .shards import Shard, goal_ranges, layout, read_records, record_path
+from .shards import Shard, finished_shards, goal_ranges, layout, record_path
 from .staging import finish, locked, open_staging
 
 PROBE_GOALS = 8  # goals whose first trajectories are planned to estimate frames/trajectory
@@ -193,7 +193,7 @@ def _assemble(config: BuildConfig, plan: KindPlan, staging: Path, shards: int,
     from .writer import write_meta
 
     kind, root = plan.kind, plan.root
-    numbers = sorted(read_records(staging))
+    numbers = sorted(finished_shards(staging))
     if numbers != list(range(shards)):
         raise PanoError(f"{staging}: shards {sorted(set(range(shards)) - set(numbers))} are "
                         "missing; run the same command again")
@@ -236,11 +236,6 @@ def _assemble(config: BuildConfig, plan: KindPlan, staging: Path, shards: int,
                       dir_size(root), seconds)
 
 
-def _counts(record: dict) -> tuple[int, int]:
-    """(episodes, frames) of a shard's record."""
-    return len(record["episodes"]), sum(e["length"] for e in record["episodes"])
-
-
 class _Kind:
     """One kind being built: its staging folder, finished shards, shards in flight, bar."""
 
@@ -251,7 +246,7 @@ class _Kind:
         self.staging, done = open_staging(plan.root, config.config_sha256(plan.kind))
         if done:
             log(f"{config.repo_id(plan.kind)}: resuming from {len(done)} finished shard(s)")
-        self.done = {n: _counts(r) for n, r in done.items()}
+        self.done = {n: (d["episodes"], d["frames"]) for n, d in done.items()}
         total = config.goals if plan.kind == "panoramas" else config.episodes
         self.bar = tqdm(total=total, desc=f"{config.env}-{plan.kind}", unit="ep",
                         dynamic_ncols=True, delay=0.5)
@@ -265,7 +260,8 @@ class _Kind:
         for them if ``block``, else only those done)."""
         while len(self.inflight) > keep and (block or self.inflight[0][1].done()):
             n, future = self.inflight.popleft()
-            self.done[n] = _counts(_result(future))
+            d = _result(future)  # the shard's summary
+            self.done[n] = d["episodes"], d["frames"]
             self.bar.update(self.done[n][0])
             self.frames += self.done[n][1]
             elapsed = max(time.time() - self.t0, 1e-9)

@@ -57,11 +57,10 @@ def cmd_show(args: argparse.Namespace) -> int:
 
 
 def cmd_build(args: argparse.Namespace) -> int:
-    import os
     import shlex
 
     from .build import build, summary_lines
-    from .config import BuildConfig, preset_values
+    from .config import BuildConfig, default_workers, preset_values
     from .scenes import load_scene
     from .simulator import resolve_renderer
 
@@ -74,7 +73,7 @@ def cmd_build(args: argparse.Namespace) -> int:
         env=args.env, scene_sha256=scene.sha256, kind=args.kind, seed=args.seed,
         renderer=resolve_renderer(args.renderer), robot=_robot(args.robot), raw=not args.no_raw,
         out=Path(args.out) if args.out else None, repo_prefix=args.repo_prefix,
-        workers=(os.cpu_count() or 1) if args.workers is None else args.workers,
+        workers=default_workers() if args.workers is None else args.workers,
         overwrite=args.overwrite,
         command=" ".join(["pano-dataset", *map(shlex.quote, sys.argv[1:])]), **values)
     results = build(config, dry_run=args.dry_run)

@@ -107,6 +107,14 @@ class BuildConfig:
         return [base + (1 if g < extra else 0) for g in range(self.goals)]
 
 
+def default_workers() -> int:
+    """The cores this process may run on (a container's or ``taskset``'s limit included)."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        return os.cpu_count() or 1
+
+
 def lerobot_home() -> Path:
     """LeRobot's dataset home, without importing lerobot (same rule as lerobot 0.4.4)."""
     home = os.environ.get("HF_LEROBOT_HOME")

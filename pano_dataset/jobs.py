@@ -27,7 +27,7 @@ from .navmap import NavMap
 from .pose import Pose2D
 from .rawlog import RawLogWriter
 from .scenes import load_scene
-from .shards import Shard, plan_path, write_record
+from .shards import Shard, plan_path, summary, write_record
 from .simulator import Action, Simulator, panorama_poses
 from .writer import DataFile
 
@@ -163,7 +163,8 @@ def _write_shard(config: BuildConfig, shard: Shard, staging: Path, episodes, row
     """Write a shard's episodes (``episodes`` yields each one's frames and PNGs) into its data
     file and close the shard's raw log if it has one; then give the data file and the raw logs
     (``raw_files``, written as ``<name>.partial``) their names, and write the record, which
-    marks the shard finished. Until then every file of the shard ends in ``.partial``."""
+    marks the shard finished. Until then every file of the shard ends in ``.partial``.
+    Returns the record's summary (the main process reads the rest from the file)."""
     data = DataFile(staging, shard.number, shard.kind, config.resolution, shard.first_episode,
                     shard.first_index)
     try:
@@ -185,7 +186,7 @@ def _write_shard(config: BuildConfig, shard: Shard, staging: Path, episodes, row
     write_record(staging, shard, record)
     for g in shard.goals if shard.kind == "trajectories" else ():
         plan_path(staging, g).unlink(missing_ok=True)  # rendered: the record has all of it
-    return record
+    return summary(record)
 
 
 def _render(sim: Simulator, poses) -> tuple[list, list[bytes]]:

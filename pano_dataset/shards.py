@@ -68,10 +68,11 @@ def write_record(staging: Path, shard: Shard, record: dict) -> None:
     os.replace(tmp, path)
 
 
-def read_records(staging: Path) -> dict[int, dict]:
-    """The finished shards' records whose files are all present with their recorded sizes
-    (anything else is an unfinished shard, to be redone)."""
-    records = {}
+def finished_shards(staging: Path) -> dict[int, dict]:
+    """Summaries (``files``, ``episodes``, ``frames``) of the finished shards: those whose
+    record exists and whose files are all present with their recorded sizes (anything else is
+    an unfinished shard, to be redone). Records are read one at a time and not kept."""
+    out = {}
     for path in sorted((Path(staging) / RECORDS).glob("*.json")):
         try:
             record = json.loads(path.read_text())
@@ -81,5 +82,10 @@ def read_records(staging: Path) -> dict[int, dict]:
                        and (Path(staging) / rel).stat().st_size == f["size"]
                        for rel, f in record["files"].items())
         if files_ok:
-            records[record["shard"]["number"]] = record
-    return records
+            out[record["shard"]["number"]] = summary(record)
+    return out
+
+
+def summary(record: dict) -> dict:
+    return {"files": sorted(record["files"]), "episodes": len(record["episodes"]),
+            "frames": sum(e["length"] for e in record["episodes"])}

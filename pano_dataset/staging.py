@@ -2,7 +2,7 @@
 
 A kind is written into ``.<env>-<kind>.partial`` beside its root and renamed to the root only
 when complete, so a root exists only when finished. The staging folder outlives an interrupted
-build: the next run of the same config keeps its finished shards (``shards.read_records``) and
+build: the next run of the same config keeps its finished shards (``shards.finished_shards``) and
 removes everything else, then goes on; a run with another config starts it afresh.
 
 Two builds into the same root at once would interleave writes: each build holds an exclusive
@@ -22,7 +22,7 @@ import shutil
 from pathlib import Path
 
 from .errors import PanoError
-from .shards import PLANS, RECORDS, read_records
+from .shards import PLANS, RECORDS, finished_shards
 
 BUILD = "pano/build.json"  # in a staging folder: the config it is being built for
 
@@ -80,7 +80,7 @@ def locked(roots: list[Path]):
 
 
 def open_staging(root: Path, config_sha256: str) -> tuple[Path, dict[int, dict]]:
-    """The staging folder of ``root`` ready for this config, and the records of the shards
+    """The staging folder of ``root`` ready for this config, and the summaries of the shards
     already finished there (empty unless an interrupted build of the same config left some).
     Files no finished shard lists are removed: they are what the interruption cut short."""
     staging = staging_dir(root)
@@ -91,7 +91,7 @@ def open_staging(root: Path, config_sha256: str) -> tuple[Path, dict[int, dict]]
     except (OSError, json.JSONDecodeError):
         same = False
     if same:
-        records = read_records(staging)
+        records = finished_shards(staging)
         keep = {BUILD} | {rel for r in records.values() for rel in r["files"]}
         keep |= {f"{RECORDS}/{n:05d}.json" for n in records}
         for path in sorted(staging.rglob("*"), reverse=True):

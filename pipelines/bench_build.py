@@ -3,10 +3,11 @@
     python pipelines/bench_build.py [--env house1] [--goals 4] [--resolutions 64 128 256]
                                     [--workers 1 N]
 
-1. The per-frame split on one worker (one process, each stage timed alone on the same
-   trajectories): plan (Dijkstra fields, tracebacks, discretization), collide (executing the
-   actions with collision checks), render, PNG, parquet (arrow table, per-episode stats, file
-   write) and MCAP (the raw logs).
+1. The per-frame split (each stage timed alone on the same trajectories): plan (Dijkstra
+   fields, tracebacks, discretization), collide (executing the actions with collision
+   checks), render, PNG, parquet (arrow table, per-episode stats, file write) and MCAP (the
+   raw logs) — on one worker, and on W workers at once (each timing its share of the goals:
+   the per-frame costs under full load).
 2. End to end against the raw cost: a real ``build`` (panoramas + trajectories, raw logs on)
    of ``--goals`` goals x 10 trajectories with W workers, then render-only of exactly the
    poses it stored (read back from the datasets) with the same W workers. The ratio
@@ -16,7 +17,6 @@
 from __future__ import annotations
 
 import argparse
-import os
 import tempfile
 import time
 from pathlib import Path
@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from pano_dataset.build import build
-from pano_dataset.config import STARTS_PER_GOAL, BuildConfig
+from pano_dataset.config import STARTS_PER_GOAL, BuildConfig, default_workers
 from pano_dataset.executor import LocalExecutor
 from pano_dataset.expert import execute
 from pano_dataset.features import ACTION_NAMES, FRAME_NS, png_bytes, trajectory_frame
@@ -40,13 +40,17 @@ def config_for(env: str, goals: int, resolution: int, workers: int = 1, out=None
                        out=out)
 
 
-def split(env: str, goals: int, resolution: int) -> dict:
-    """Seconds per stage on one worker, and the frame count."""
+STAGES = ("render", "plan", "collide", "png", "parquet", "mcap")
+
+
+def split(env: str, goals: int, resolution: int, mine: range) -> dict:
+    """Seconds per stage for the goals ``mine`` of a ``goals``-goal config, in this process,
+    and the frame count."""
     config = config_for(env, goals, resolution)
     _, _, sim, _ = world(config)
-    t = dict.fromkeys(("plan", "collide", "render", "png", "parquet", "mcap"), 0.0)
+    t = dict.fromkeys(STAGES, 0.0)
     trajectories = []
-    for g in range(goals):
+    for g in mine:
         t0 = time.perf_counter()
         trajectories += plan_goal(config, g).trajectories
         t["plan"] += time.perf_counter() - t0
@@ -124,27 +128,31 @@ def main() -> None:
     parser.add_argument("--env", default="house1", choices=list(BUILTIN))
     parser.add_argument("--goals", type=int, default=4, help="goals (x10 trajectories)")
     parser.add_argument("--resolutions", type=int, nargs="+", default=[64, 128, 256])
-    parser.add_argument("--workers", type=int, nargs="+", default=[1, os.cpu_count() or 1])
+    parser.add_argument("--workers", type=int, nargs="+", default=[1, default_workers()])
     parser.add_argument("--skip-split", action="store_true")
     args = parser.parse_args()
     import lerobot.datasets.lerobot_dataset  # noqa: F401  (imported before any timing)
 
     print(f"{args.env}, {args.goals} goals x {STARTS_PER_GOAL} trajectories, "
-          f"{os.cpu_count()} cores\n")
+          f"{default_workers()} cores\n")
     if not args.skip_split:
-        print("per-frame split on one worker, ms per frame\n")
-        print("| res | frames | render | plan | collide | PNG | parquet | MCAP | total | "
-              "render / total |")
-        print("|---|---|---|---|---|---|---|---|---|---|")
+        print("per-frame split, ms per frame (per worker: each worker's own time)\n")
+        print("| res | workers | frames | render | plan | collide | PNG | parquet | MCAP | "
+              "total | render / total |")
+        print("|---|---|---|---|---|---|---|---|---|---|---|")
         for res in args.resolutions:
-            with LocalExecutor(1) as ex:  # simulators live in workers only, as in a build
-                r = ex.submit(split, args.env, args.goals, res).result()
-            ms = {k: 1000 * v / r["frames"] for k, v in r.items() if k != "frames"}
-            total = sum(ms.values())
-            print(f"| {res}² | {r['frames']} | {ms['render']:.2f} | {ms['plan']:.2f} | "
-                  f"{ms['collide']:.3f} | {ms['png']:.2f} | {ms['parquet']:.2f} | "
-                  f"{ms['mcap']:.2f} | {total:.2f} | {100 * ms['render'] / total:.0f} % |",
-                  flush=True)
+            for w in args.workers:
+                shares = [range(k, args.goals, w) for k in range(w)]
+                with LocalExecutor(w) as ex:  # simulators live in workers only, as in a build
+                    parts = [f.result() for f in [ex.submit(split, args.env, args.goals, res,
+                                                            share) for share in shares]]
+                frames = sum(p["frames"] for p in parts)
+                ms = {k: 1000 * sum(p[k] for p in parts) / frames for k in STAGES}
+                total = sum(ms.values())
+                print(f"| {res}² | {w} | {frames} | {ms['render']:.2f} | {ms['plan']:.2f} | "
+                      f"{ms['collide']:.3f} | {ms['png']:.2f} | {ms['parquet']:.2f} | "
+                      f"{ms['mcap']:.2f} | {total:.2f} | {100 * ms['render'] / total:.0f} % |",
+                      flush=True)
         print()
     print("end to end (real build, raw logs on) vs render-only of the same poses\n")
     print("| res | workers | frames | build frames/s | render-only frames/s | ratio |")
