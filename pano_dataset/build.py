@@ -368,7 +368,8 @@ def build(config: BuildConfig, dry_run: bool = False, log=print) -> list[KindRes
         est = estimate_build(config)
         _log_estimate(config, est, list(est.frames), log)
         return []
-    with locked([p.root for p in todo]), LocalExecutor(config.workers) as ex:
+    # every root the build reads or writes: trajectories refer to their panoramas root
+    with locked([p.root for p in plans]), LocalExecutor(config.workers) as ex:
         est = estimate(config, ex)
         _log_estimate(config, est, [p.kind for p in todo], log)
         _check_disk(config, sum(est.bytes[p.kind] for p in todo))

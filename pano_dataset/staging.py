@@ -109,11 +109,16 @@ def open_staging(root: Path, config_sha256: str) -> tuple[Path, dict[int, dict]]
 
 
 def finish(staging: Path, root: Path) -> None:
-    """Drop the build's bookkeeping and make the staging folder the root (replacing an old
-    root whole, for ``--overwrite``)."""
+    """Drop the build's bookkeeping and make the staging folder the root. An old root
+    (``--overwrite``) is first renamed out of the way and deleted only after, so that an
+    interruption never leaves a half-deleted root that still looks finished."""
     for folder in (RECORDS, PLANS):
         shutil.rmtree(staging / folder, ignore_errors=True)
     (staging / BUILD).unlink(missing_ok=True)
+    replaced = root.parent / f".{root.name}.replaced"
+    if replaced.exists():
+        shutil.rmtree(replaced)
     if root.exists():
-        shutil.rmtree(root)
+        root.rename(replaced)
     staging.rename(root)
+    shutil.rmtree(replaced, ignore_errors=True)
