@@ -170,10 +170,10 @@ def _check_disk(config: BuildConfig, needed: int) -> None:
     free = shutil.disk_usage(probe).free
     if free < needed * 1.2 + 50e6:
         raise PanoError(f"not enough free disk at {probe}: the build needs about "
-                        f"{_size(needed)}, {_size(free)} is free")
+                        f"{human_size(needed)}, {human_size(free)} is free")
 
 
-def _size(n: float) -> str:
+def human_size(n: float) -> str:
     for unit in ("B", "KB", "MB", "GB", "TB"):
         if n < 1000 or unit == "TB":
             return f"{n:.0f} {unit}" if unit == "B" else f"{n:.1f} {unit}"
@@ -349,7 +349,7 @@ def estimate_build(config: BuildConfig) -> Estimate:
 
 
 def _log_estimate(config: BuildConfig, est: Estimate, kinds: list[str], log) -> None:
-    parts = [f"{k} {est.frames[k]:,} frames ~{_size(est.bytes[k])}" for k in kinds]
+    parts = [f"{k} {est.frames[k]:,} frames ~{human_size(est.bytes[k])}" for k in kinds]
     log(f"estimate: {', '.join(parts)} (about {est.frames_per_trajectory:.0f} frames per "
         f"trajectory); {config.workers} worker(s)")
 
@@ -384,7 +384,7 @@ def summary_lines(config: BuildConfig, results: list[KindResult]) -> list[str]:
             continue
         fps = r.frames / r.seconds if r.seconds else math.inf
         line = (f"{config.repo_id(r.kind)}: {r.episodes} episodes, {r.frames:,} frames, "
-                f"{_size(r.size)} in {r.seconds:.0f} s ({fps:.0f} frames/s) at {r.root}")
+                f"{human_size(r.size)} in {r.seconds:.0f} s ({fps:.0f} frames/s) at {r.root}")
         lines.append(line)
         if r.kind == "trajectories":
             e = np.array(r.end_errors) * 100

@@ -93,6 +93,16 @@ def cmd_convert(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_info(args: argparse.Namespace) -> int:
+    import json
+
+    from .info import describe, find_roots, table
+
+    rows = [describe(root) for root in find_roots(Path(args.path))]
+    print(json.dumps(rows, indent=2) if args.json else table(rows))
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     from . import __version__
 
@@ -143,6 +153,14 @@ def build_parser() -> argparse.ArgumentParser:
                    help="print the estimated frames and disk size, build nothing")
     p.set_defaults(func=cmd_build)
 
+    p = sub.add_parser("info", help="what built datasets hold: kinds, counts, splits, size",
+                       description="Describe a dataset root, or every root in a folder: kind, "
+                       "version, episodes, train/test split, frames, resolution, raw logs, size "
+                       "and config hash (a Markdown table, or --json with the full config).")
+    p.add_argument("path", metavar="PATH", help="a dataset root, or a folder of roots")
+    p.add_argument("--json", action="store_true", help="print JSON (one object per root)")
+    p.set_defaults(func=cmd_info)
+
     p = sub.add_parser("convert", help="rebuild a trajectories dataset from MCAP raw logs",
                        description="Rebuild <env>-trajectories from a folder of MCAP raw logs "
                        "(one file per episode, the topics of docs/raw-logs.md).")
@@ -161,6 +179,9 @@ def main(argv: list[str] | None = None) -> int:
     except PanoError as exc:
         print(f"pano-dataset: error: {exc}", file=sys.stderr)
         return 2
+    except BrokenPipeError:  # e.g. `pano-dataset info DIR --json | head`
+        sys.stderr.close()
+        return 0
     except KeyboardInterrupt:
         print("pano-dataset: interrupted (a build keeps its finished shards: the same command "
               "resumes from them)", file=sys.stderr)

@@ -55,3 +55,28 @@ def test_show_writes_a_png(tmp_path):
                  "--views", "4", "--renderer", "tiny"]) == 0
     data = out.read_bytes()
     assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 20_000
+
+
+def test_info_describes_a_root_and_a_folder_of_roots(tiny_build, capsys):
+    traj = tiny_build["trajectories"]
+    assert main(["info", str(traj.parent), "--json"]) == 0
+    rows = {r["kind"]: r for r in json.loads(capsys.readouterr().out)}
+    assert set(rows) == {"panoramas", "trajectories"}
+    manifest = json.loads((traj / "pano" / "manifest.json").read_text())
+    t = rows["trajectories"]
+    assert (t["episodes"], t["frames"]) == (8, manifest["counts"]["frames"])
+    assert t["splits"] == json.loads((traj / "meta" / "info.json").read_text())["splits"]
+    assert t["resolution"] == 32 and t["dataset_version"] == manifest["dataset_version"]
+    assert t["config_sha256"] == manifest["config_sha256"] and t["config"]["episodes"] == 8
+    assert t["size_bytes"] == sum(p.stat().st_size for p in traj.rglob("*") if p.is_file())
+    assert t["raw_logs"] == 8 and rows["panoramas"]["episodes"] == 4
+    assert main(["info", str(traj)]) == 0
+    out = capsys.readouterr().out
+    assert "| house2-trajectories | trajectories | 1.0.0 | 8 |" in out
+
+
+def test_info_on_something_else_is_a_one_line_error(tmp_path):
+    for path in (tmp_path / "missing", tmp_path):
+        r = run("info", str(path))
+        assert r.returncode == 2 and "Traceback" not in r.stderr
+        assert str(path) in r.stderr
