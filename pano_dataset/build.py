@@ -31,7 +31,7 @@ from .executor import Executor, LocalExecutor
 from .jobs import panorama_shard, plan_goal, scene_and_map, starts_rng, trajectory_shard, world
 from .manifest import read_manifest, write_episodes, write_manifest, write_scene
 from .shards import Shard, finished_shards, goal_ranges, layout, record_path
-from .staging import finish, locked, open_staging
+from .staging import BOOKKEEPING, finish, locked, open_staging
 
 PROBE_GOALS = 8  # goals whose first trajectories are planned to estimate frames/trajectory
 PROBE_STARTS = 6  # trajectories planned (not rendered) per probed goal
@@ -229,7 +229,7 @@ def _assemble(config: BuildConfig, plan: KindPlan, staging: Path, shards: int,
     }
     if panoramas is not None:
         manifest["panoramas"] = panoramas
-    write_manifest(staging, manifest, files)
+    write_manifest(staging, manifest, files, skip=BOOKKEEPING)
     finish(staging, root)
     end_errors = [r["end_error"] for r in rows if "end_error" in r]
     return KindResult(kind, root, "built", len(rows), frames, dict(rejections), end_errors,

@@ -103,6 +103,24 @@ def cmd_info(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_verify(args: argparse.Namespace) -> int:
+    import time
+
+    from .info import find_roots
+    from .verify import verify_root
+
+    failed = 0
+    for root in find_roots(Path(args.path)):
+        t0 = time.time()
+        problems = verify_root(root)
+        for line in problems:
+            print(f"  {line}")
+        status = f"{len(problems)} problem(s)" if problems else "ok"
+        print(f"{root}: {status} ({time.time() - t0:.1f} s)")
+        failed += bool(problems)
+    return 1 if failed else 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     from . import __version__
 
@@ -160,6 +178,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("path", metavar="PATH", help="a dataset root, or a folder of roots")
     p.add_argument("--json", action="store_true", help="print JSON (one object per root)")
     p.set_defaults(func=cmd_info)
+
+    p = sub.add_parser("verify", help="check built datasets against their manifests",
+                       description="Check a dataset root, or every root in a folder: every "
+                       "file against the manifest's sha256, LeRobot's metadata against the data "
+                       "(counts, index continuity, episode bounds, splits), every MCAP raw log "
+                       "with CRC validation, and goal references into the panoramas root. "
+                       "Exit 0 only when all holds, 1 when a problem is found.")
+    p.add_argument("path", metavar="PATH", help="a dataset root, or a folder of roots")
+    p.set_defaults(func=cmd_verify)
 
     p = sub.add_parser("convert", help="rebuild a trajectories dataset from MCAP raw logs",
                        description="Rebuild <env>-trajectories from a folder of MCAP raw logs "

@@ -29,14 +29,15 @@ def file_sha256(path: Path) -> str:
     return h.hexdigest()
 
 
-def file_hashes(root: Path, known: dict[str, dict] | None = None) -> dict[str, str]:
-    """sha256 of every file in the root but the manifest itself, by relative path (taken from
-    ``known`` where a writer already reported it)."""
+def file_hashes(root: Path, known: dict[str, dict] | None = None,
+                skip: tuple[str, ...] = ()) -> dict[str, str]:
+    """sha256 of every file in the root but the manifest itself and paths starting with one of
+    ``skip``, by relative path (taken from ``known`` where a writer already reported it)."""
     known = known or {}
     out = {}
     for p in sorted(root.rglob("*")):
         rel = p.relative_to(root).as_posix()
-        if p.is_file() and rel != MANIFEST:
+        if p.is_file() and rel != MANIFEST and not rel.startswith(skip):
             out[rel] = known[rel]["sha256"] if rel in known else file_sha256(p)
     return out
 
@@ -147,9 +148,11 @@ def write_scene(root: Path, scene: Scene, navmap: NavMap) -> None:
         "# 0: an obstacle in the robot's height band, or no floor; 254: open floor\n")
 
 
-def write_manifest(root: Path, manifest: dict, known: dict[str, dict] | None = None) -> None:
-    """The manifest, with every file's sha256 and the content hash, written last."""
-    manifest = {**manifest, "files": file_hashes(root, known),
+def write_manifest(root: Path, manifest: dict, known: dict[str, dict] | None = None,
+                   skip: tuple[str, ...] = ()) -> None:
+    """The manifest, with every file's sha256 (but those of ``skip``: a build's bookkeeping,
+    removed before the root is published) and the content hash, written last."""
+    manifest = {**manifest, "files": file_hashes(root, known, skip),
                 "content_sha256": content_sha256(root, known)}
     path = root / MANIFEST
     tmp = path.with_suffix(".json.partial")

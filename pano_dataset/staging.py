@@ -25,6 +25,7 @@ from .errors import PanoError
 from .shards import PLANS, RECORDS, finished_shards
 
 BUILD = "pano/build.json"  # in a staging folder: the config it is being built for
+BOOKKEEPING = (BUILD, f"{RECORDS}/", f"{PLANS}/")  # removed by finish(), never in a root
 
 
 def staging_dir(root: Path) -> Path:
@@ -114,7 +115,7 @@ def finish(staging: Path, root: Path) -> None:
     interruption never leaves a half-deleted root that still looks finished."""
     for folder in (RECORDS, PLANS):
         shutil.rmtree(staging / folder, ignore_errors=True)
-    (staging / BUILD).unlink(missing_ok=True)
+    (staging / BUILD).unlink(missing_ok=True)  # last: until then the staging folder resumes
     replaced = root.parent / f".{root.name}.replaced"
     if replaced.exists():
         shutil.rmtree(replaced)
