@@ -13,7 +13,6 @@ same command resumes (``staging.py``).
 from __future__ import annotations
 
 import collections
-import io
 import itertools
 import json
 import math
@@ -30,14 +29,14 @@ from .errors import PanoError
 from .executor import Executor, LocalExecutor
 from .jobs import panorama_shard, plan_goal, scene_and_map, starts_rng, trajectory_shard, world
 from .manifest import read_manifest, write_episodes, write_manifest, write_scene
-from .shards import Shard, finished_shards, goal_ranges, layout, record_path
+from .shards import Shard, finished_shards, goal_ranges, panorama_shards, record_path
+from .sizes import dir_size, human_size
 from .staging import BOOKKEEPING, finish, locked, open_staging
 
 PROBE_GOALS = 8  # goals whose first trajectories are planned to estimate frames/trajectory
 PROBE_STARTS = 6  # trajectories planned (not rendered) per probed goal
 PROBE_FRAMES = 48  # frames rendered along them to estimate bytes per frame
 EPISODE_OVERHEAD = 13_000  # bytes of LeRobot metadata per episode (per-episode stats)
-FRAME_OVERHEAD = 80  # bytes per frame for the small columns
 ROOT_OVERHEAD = 60_000  # bytes per root: info, stats, tasks, pano/ files
 RAW_FRAME_OVERHEAD = 600  # bytes per frame of the small raw-log messages (pose, tf, goal...)
 RAW_FILE_OVERHEAD = 4_000  # bytes per raw log file: schemas, calibration, summary
@@ -110,31 +109,28 @@ def _probe_goal(config: BuildConfig, g: int) -> tuple[list[int], list]:
 
 
 def _probe_bytes(config: BuildConfig, poses: list) -> tuple[float, float, float]:
-    """Bytes per frame of views at ``poses`` stored the way the dataset stores them, bytes per
-    frame in the raw logs, and bytes per raw log file (its map)."""
-    import pyarrow as pa
-    import pyarrow.parquet as pq
+    """Bytes per frame of views at ``poses`` written by the dataset's own writer, bytes per
+    frame in the raw logs (the same PNG, depth in zstd chunks), and bytes per raw log file
+    (its map)."""
+    import tempfile
+
     import zstandard
-    from PIL import Image
+
+    from .features import png_bytes, trajectory_frame
+    from .writer import DataFile
 
     _, navmap, sim, goals = world(config)
-    png, depth, raw_depth = 0, [], 0
+    views = [(pose, sim.render(pose)) for pose in poses or [g.pose for g in goals]]
+    pngs = [png_bytes(v.rgb) for _, v in views]
+    with tempfile.TemporaryDirectory() as tmp:
+        data = DataFile(Path(tmp), 0, "trajectories", config.resolution, 0, 0)
+        data.add_episode([trajectory_frame(v.rgb, v.depth, p, 0, 0, p) for p, v in views], pngs)
+        stored = data.close()["size"]
     zstd = zstandard.ZstdCompressor()
-    for pose in poses or [g.pose for g in goals]:
-        frame = sim.render(pose)
-        buf = io.BytesIO()
-        Image.fromarray(frame.rgb).save(buf, format="png", compress_level=1)  # as lerobot
-        png += buf.tell()
-        depth.append(frame.depth[..., None].tolist())
-        raw_depth += len(zstd.compress(frame.depth.tobytes()))
-    # lerobot stores an (H, W, 1) array as nested lists: store the probe the same way
-    table = pa.table({"d": pa.array(depth, type=pa.list_(pa.list_(pa.list_(pa.uint16()))))})
-    buf = io.BytesIO()
-    pq.write_table(table, buf, compression="snappy", use_dictionary=True)
-    n = len(depth)
+    raw = sum(len(b) for b in pngs) + sum(len(zstd.compress(v.depth.tobytes())) for _, v in views)
     grid = len(zstd.compress(np.where(navmap.blocked[::5, ::5], 100, 0).astype(np.uint8)))
-    return ((png + buf.tell()) / n + FRAME_OVERHEAD, (png + raw_depth) / n + RAW_FRAME_OVERHEAD,
-            grid + RAW_FILE_OVERHEAD)
+    n = len(views)
+    return stored / n, raw / n + RAW_FRAME_OVERHEAD, grid + RAW_FILE_OVERHEAD
 
 
 def estimate(config: BuildConfig, ex: Executor) -> Estimate:
@@ -171,18 +167,6 @@ def _check_disk(config: BuildConfig, needed: int) -> None:
     if free < needed * 1.2 + 50e6:
         raise PanoError(f"not enough free disk at {probe}: the build needs about "
                         f"{human_size(needed)}, {human_size(free)} is free")
-
-
-def human_size(n: float) -> str:
-    for unit in ("B", "KB", "MB", "GB", "TB"):
-        if n < 1000 or unit == "TB":
-            return f"{n:.0f} {unit}" if unit == "B" else f"{n:.1f} {unit}"
-        n /= 1000
-    return ""
-
-
-def dir_size(root: Path) -> int:
-    return sum(p.stat().st_size for p in root.rglob("*") if p.is_file())
 
 
 def _assemble(config: BuildConfig, plan: KindPlan, staging: Path, shards: int,
@@ -288,7 +272,7 @@ def _run(config: BuildConfig, plans: list[KindPlan], ex: Executor, log) -> list[
     window = 4 * config.workers
     panoramas = todo.get("panoramas")
     if panoramas is not None:
-        shards = layout("panoramas", config.goals, [1] * config.goals, [8] * config.goals)
+        shards = panorama_shards(config.goals)
         panoramas = _Kind(config, panoramas, len(shards), log)
         panoramas.inflight.extend((s.number, ex.submit(panorama_shard, config, s,
                                                        panoramas.staging))
@@ -304,6 +288,7 @@ def _run(config: BuildConfig, plans: list[KindPlan], ex: Executor, log) -> list[
         ranges = goal_ranges("trajectories", config.goals)
         traj = _Kind(config, todo["trajectories"], len(ranges), log)
         planning: dict[int, list] = {}
+        per_goal = config.episodes_per_goal()
         episode = index = 0
         for n, goals in enumerate(ranges):
             for m in range(n, min(n + window, len(ranges))):  # plan a window ahead
@@ -314,7 +299,7 @@ def _run(config: BuildConfig, plans: list[KindPlan], ex: Executor, log) -> list[
                 episodes, frames = traj.done[n]
             else:
                 frames = sum(_result(f) for f in planning.pop(n))
-                episodes = sum(config.episodes_per_goal()[g] for g in goals)
+                episodes = sum(per_goal[g] for g in goals)
                 shard = Shard("trajectories", n, goals, episode, index)
                 traj.inflight.append((n, ex.submit(trajectory_shard, config, shard,
                                                    traj.staging)))

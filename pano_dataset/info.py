@@ -7,6 +7,7 @@ from pathlib import Path
 
 from .errors import PanoError
 from .manifest import read_manifest
+from .sizes import dir_size, human_size
 
 
 def find_roots(path: Path) -> list[Path]:
@@ -26,8 +27,6 @@ def find_roots(path: Path) -> list[Path]:
 
 def describe(root: Path) -> dict:
     """One root's kind, counts, splits, resolution, size, version and config."""
-    from .build import dir_size
-
     try:
         info = json.loads((root / "meta" / "info.json").read_text())
     except (OSError, json.JSONDecodeError) as exc:
@@ -55,8 +54,6 @@ def _split(splits: dict, name: str) -> int:
 
 def table(rows: list[dict]) -> str:
     """A Markdown table of ``describe`` rows."""
-    from .build import human_size
-
     lines = ["| root | kind | version | episodes | train / test | frames | res | raw logs "
              "| size | config |", "|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:

@@ -11,11 +11,13 @@ from __future__ import annotations
 import hashlib
 import json
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .navmap import NavMap
-from .scenes.spec import Scene
+if TYPE_CHECKING:  # annotations only: reading a manifest needs neither
+    from .navmap import NavMap
+    from .scenes.spec import Scene
 
 MANIFEST = "pano/manifest.json"
 EPISODES = "pano/episodes.parquet"

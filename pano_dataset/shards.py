@@ -41,15 +41,11 @@ def goal_ranges(kind: str, goals: int) -> list[range]:
     return [range(a, min(a + size, goals)) for a in range(0, goals, size)]
 
 
-def layout(kind: str, goals: int, episodes_per_goal: list[int],
-           frames_per_goal: list[int]) -> list[Shard]:
-    """The shards of a kind, given each goal's episode and frame counts."""
-    shards, episode, index = [], 0, 0
-    for number, r in enumerate(goal_ranges(kind, goals)):
-        shards.append(Shard(kind, number, r, episode, index))
-        episode += sum(episodes_per_goal[g] for g in r)
-        index += sum(frames_per_goal[g] for g in r)
-    return shards
+def panorama_shards(goals: int) -> list[Shard]:
+    """The panoramas shards: 8 frames per goal, so their offsets are known up front (those
+    of trajectories shards come from planning, goal by goal)."""
+    return [Shard("panoramas", n, r, r.start, 8 * r.start)
+            for n, r in enumerate(goal_ranges("panoramas", goals))]
 
 
 def record_path(staging: Path, number: int) -> Path:
