@@ -60,11 +60,11 @@ def _metadata(root: Path, manifest: dict) -> list[str]:
         problems.append(f"{info_path}: total_episodes {n_ep}, the data holds episodes "
                         f"{min(bounds, default=None)}..{max(bounds, default=None)} "
                         f"({len(bounds)})")
+    episode_files = sorted((root / "meta" / "episodes").glob("*/*.parquet"))
     try:
-        table = pq.read_table(sorted((root / "meta" / "episodes").glob("*/*.parquet")),
-                              columns=["episode_index", "dataset_from_index",
-                                       "dataset_to_index"]).to_pylist() \
-            if list((root / "meta" / "episodes").glob("*/*.parquet")) else []
+        table = pq.read_table(episode_files, columns=[
+            "episode_index", "dataset_from_index", "dataset_to_index"]).to_pylist() \
+            if episode_files else []
     except Exception as exc:  # noqa: BLE001
         return problems + [f"{root / 'meta' / 'episodes'}: unreadable ({exc})"]
     for row in table:
