@@ -58,6 +58,7 @@ def cmd_show(args: argparse.Namespace) -> int:
 
 def cmd_build(args: argparse.Namespace) -> int:
     import shlex
+    import time
 
     from .build import build, summary_lines
     from .config import BuildConfig, default_workers, preset_values
@@ -66,7 +67,7 @@ def cmd_build(args: argparse.Namespace) -> int:
 
     scene = load_scene(args.env)
     values = preset_values(args.preset, args.env)
-    for key in ("goals", "episodes", "resolution"):
+    for key in ("goals", "episodes", "views", "pairs", "resolution"):
         if getattr(args, key) is not None:
             values[key] = getattr(args, key)
     config = BuildConfig(
@@ -76,9 +77,10 @@ def cmd_build(args: argparse.Namespace) -> int:
         workers=default_workers() if args.workers is None else args.workers,
         overwrite=args.overwrite,
         command=" ".join(["pano-dataset", *map(shlex.quote, sys.argv[1:])]), **values)
+    t0 = time.time()
     results = build(config, dry_run=args.dry_run)
     if not args.dry_run:
-        for line in summary_lines(config, results):
+        for line in summary_lines(config, results, time.time() - t0):
             print(line)
     return 0
 
@@ -123,6 +125,7 @@ def cmd_verify(args: argparse.Namespace) -> int:
 
 def build_parser() -> argparse.ArgumentParser:
     from . import __version__
+    from .config import KINDS
 
     parser = argparse.ArgumentParser(
         prog="pano-dataset",
@@ -143,18 +146,24 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--renderer", default="auto", help="auto | tiny | egl")
     p.set_defaults(func=cmd_show)
 
-    p = sub.add_parser("build", help="build goal panoramas and expert trajectories as LeRobot "
-                       "datasets", description="Build LeRobot datasets for one environment: "
-                       "<env>-panoramas (one 8-view episode per goal) and <env>-trajectories "
-                       "(expert episodes to those goals).")
+    p = sub.add_parser("build", help="build an environment's datasets (LeRobot roots)",
+                       description="Build LeRobot datasets for one environment: "
+                       "<env>-panoramas (one 8-view episode per goal), <env>-trajectories "
+                       "(expert episodes to those goals), <env>-autoencoder (random views) and "
+                       "<env>-goal_pairs (views near or away from the goals).")
     p.add_argument("--env", required=True, help="built-in environment name (see `envs`)")
-    p.add_argument("--kind", default="trajectories", choices=["trajectories", "panoramas"],
-                   help="what to build (trajectories also build their panoramas)")
+    p.add_argument("--kind", default="all", choices=["all", *KINDS],
+                   help="what to build (default: every kind; trajectories and goal_pairs also "
+                   "build the panoramas they refer to)")
     p.add_argument("--preset", default="default", choices=["tiny", "default", "paper"],
                    help="counts and resolution: tiny (tests), default (a 2-core machine), "
                    "paper (the paper's counts)")
     p.add_argument("--goals", type=int, help="goal locations (80/20 train/test split by goal)")
     p.add_argument("--episodes", type=int, help="expert trajectories, shared among the goals")
+    p.add_argument("--views", type=int, help="autoencoder views (episodes of 100 views, 90/10 "
+                   "train/test)")
+    p.add_argument("--pairs", type=int, help="goal-checker pairs per class (N positives and N "
+                   "negatives, shared among the goals)")
     p.add_argument("--resolution", type=int, help="image size in pixels (square)")
     p.add_argument("--seed", type=int, default=0, help="seed of every random choice")
     p.add_argument("--out", help="write the roots to OUT/<env>-<kind>/ instead of "

@@ -14,11 +14,23 @@ from .errors import PanoError
 from .goals import split_counts
 from .robot import RobotConfig
 
-FORMAT_VERSION = "1.0.0"  # SemVer of the datasets pano writes (docs/dataset-format.md)
-KINDS = ("trajectories", "panoramas")
+# SemVer of each kind of dataset pano writes; what a bump means: docs/dataset-format.md
+DATASET_VERSIONS = {"panoramas": "1.1.0", "trajectories": "1.1.0", "autoencoder": "1.0.0",
+                    "goal_pairs": "1.0.0"}
+KINDS = tuple(DATASET_VERSIONS)
+# what each kind needs built first (trajectories and pairs refer to the goal set's panoramas)
+NEEDS = {"panoramas": (), "trajectories": ("panoramas",), "autoencoder": (),
+         "goal_pairs": ("panoramas",)}
 PRESETS = ("tiny", "default", "paper")
 STARTS_PER_GOAL = 10  # presets: trajectories per goal (every goal's field serves its starts)
+VIEWS_PER_EPISODE = 100  # autoencoder views are grouped into episodes of this many frames
+VIEW_TEST_FRACTION = 0.1  # the paper's 90/10 split of the autoencoder views (by episode)
 PLANNER = {"factor": 3, "weight": 4.0, "falloff": 0.5}  # see docs/expert-trajectories.md
+# goal pairs (docs/dataset-format.md): positives within 0.1 m of the goal; negatives at least
+# 1 m away, half of them hard (1-2 m with a clear line of sight), the rest easy; a goal's pairs
+# in episodes of at most this many frames
+PAIR_SAMPLING = {"positive_radius": 0.1, "negative_min": 1.0, "hard_max": 2.0,
+                 "hard_fraction": 0.5, "frames_per_episode": 100}
 
 # the paper's trajectory counts (default: a fifth); areas have longer trajectories
 _TRAJECTORIES = {
@@ -26,6 +38,8 @@ _TRAJECTORIES = {
     "default": {"house2": 1400, "house1": 1400, "house17": 1000, "area2": 600, "area1": 600},
 }
 _RESOLUTION = {"tiny": 32, "default": 64, "paper": 256}
+_VIEWS = {"tiny": 200, "default": 24_000, "paper": 120_000}  # autoencoder views
+_PAIRS = {"tiny": 16, "default": 30_000, "paper": 150_000}  # goal pairs per class
 _REPO_PREFIX = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,95}$")
 
 
@@ -33,11 +47,12 @@ def preset_values(preset: str, env: str) -> dict:
     """Counts and resolution a preset gives an environment."""
     if preset not in PRESETS:
         raise PanoError(f"unknown preset {preset!r}; choose one of {', '.join(PRESETS)}")
+    common = {"views": _VIEWS[preset], "pairs": _PAIRS[preset],
+              "resolution": _RESOLUTION[preset]}
     if preset == "tiny":
-        return {"goals": 4, "episodes": 8, "resolution": _RESOLUTION[preset]}
+        return {"goals": 4, "episodes": 8, **common}
     episodes = _TRAJECTORIES[preset].get(env, _TRAJECTORIES[preset]["house17"])
-    return {"goals": max(2, episodes // STARTS_PER_GOAL), "episodes": episodes,
-            "resolution": _RESOLUTION[preset]}
+    return {"goals": max(2, episodes // STARTS_PER_GOAL), "episodes": episodes, **common}
 
 
 @dataclass(frozen=True)
@@ -46,9 +61,11 @@ class BuildConfig:
 
     env: str
     scene_sha256: str
-    kind: str = "trajectories"
+    kind: str = "all"  # a kind of KINDS (with what it needs) or all of them
     goals: int = 4
     episodes: int = 8
+    views: int = 200
+    pairs: int = 16
     resolution: int = 32
     seed: int = 0
     renderer: str = "tiny"
@@ -63,8 +80,18 @@ class BuildConfig:
 
     def __post_init__(self) -> None:
         validate_counts(self.goals, self.episodes, self.resolution, self.seed)
-        if self.kind not in KINDS:
-            raise PanoError(f"unknown kind {self.kind!r}; choose one of {', '.join(KINDS)}")
+        if self.kind not in (*KINDS, "all"):
+            raise PanoError(f"unknown kind {self.kind!r}; choose one of {', '.join(KINDS)} "
+                            "or all")
+        if isinstance(self.views, bool) or not isinstance(self.views, int) or (
+                self.views < 2 * VIEWS_PER_EPISODE):
+            raise PanoError(f"--views must be an integer >= {2 * VIEWS_PER_EPISODE} (two "
+                            f"{VIEWS_PER_EPISODE}-view episodes: one train, one test), got "
+                            f"{self.views!r}")
+        if isinstance(self.pairs, bool) or not isinstance(self.pairs, int) or (
+                self.pairs < self.goals):
+            raise PanoError(f"--pairs must be an integer >= --goals ({self.goals}: every goal "
+                            f"gets a positive and a negative), got {self.pairs!r}")
         if not _REPO_PREFIX.match(self.repo_prefix):
             raise PanoError(f"invalid repo prefix {self.repo_prefix!r}: use letters, digits, "
                             "'-', '_' or '.' (a Hugging Face namespace)")
@@ -74,23 +101,29 @@ class BuildConfig:
     # ------------------------------------------------------------------ identity
     def content(self, kind: str) -> dict:
         """What the data of ``kind`` depends on: the config hash covers exactly this."""
-        goal_set = {
-            "format_version": FORMAT_VERSION, "env": self.env, "scene_sha256": self.scene_sha256,
-            "robot": self.robot.to_dict(), "resolution": self.resolution,
-            "renderer": self.renderer, "seed": self.seed, "goals": self.goals,
+        views = {
+            "kind": kind, "dataset_version": DATASET_VERSIONS[kind], "env": self.env,
+            "scene_sha256": self.scene_sha256, "robot": self.robot.to_dict(),
+            "resolution": self.resolution, "renderer": self.renderer, "seed": self.seed,
             "raw_logs": self.raw,
         }
+        if kind == "autoencoder":
+            return {**views, "views": self.views, "views_per_episode": VIEWS_PER_EPISODE}
+        goal_set = {**views, "goals": self.goals}
         if kind == "panoramas":
-            return {"kind": kind, **goal_set}
-        return {"kind": kind, **goal_set, "episodes": self.episodes, "planner": PLANNER}
+            return goal_set
+        if kind == "goal_pairs":
+            return {**goal_set, "pairs": self.pairs, "sampling": PAIR_SAMPLING}
+        return {**goal_set, "episodes": self.episodes, "planner": PLANNER}
 
     def config_sha256(self, kind: str) -> str:
         text = json.dumps(self.content(kind), sort_keys=True, separators=(",", ":"))
         return hashlib.sha256(text.encode()).hexdigest()
 
     def kinds(self) -> list[str]:
-        """The kinds this build makes, in order (trajectories need their panoramas)."""
-        return ["panoramas"] if self.kind == "panoramas" else ["panoramas", "trajectories"]
+        """The kinds this build makes, in ``KINDS`` order, with those they need."""
+        wanted = set(KINDS) if self.kind == "all" else {self.kind, *NEEDS[self.kind]}
+        return [k for k in KINDS if k in wanted]
 
     def repo_id(self, kind: str) -> str:
         return f"{self.repo_prefix}/{self.env}-{kind}"
@@ -102,9 +135,18 @@ class BuildConfig:
             return Path(self.out) / f"{self.env}-{kind}"
         return lerobot_home() / self.repo_id(kind)
 
-    def episodes_per_goal(self) -> list[int]:
-        base, extra = divmod(self.episodes, self.goals)
+    def per_goal(self, total: int) -> list[int]:
+        """``total`` shared among the goals as evenly as possible (the first get one more)."""
+        base, extra = divmod(total, self.goals)
         return [base + (1 if g < extra else 0) for g in range(self.goals)]
+
+    def episodes_per_goal(self) -> list[int]:
+        return self.per_goal(self.episodes)
+
+    def view_episodes(self) -> list[int]:
+        """Frames of each autoencoder episode: ``VIEWS_PER_EPISODE``, the last one fewer."""
+        return [min(VIEWS_PER_EPISODE, self.views - a)
+                for a in range(0, self.views, VIEWS_PER_EPISODE)]
 
 
 def default_workers() -> int:

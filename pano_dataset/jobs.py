@@ -11,33 +11,55 @@ from __future__ import annotations
 import functools
 import json
 import os
+import time
 from collections import Counter
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from .config import PLANNER, BuildConfig
+from .config import PLANNER, VIEW_TEST_FRACTION, BuildConfig
 from .errors import PanoError
 from .expert import Trajectory, expert_trajectories
-from .features import ACTION_NAMES, FRAME_NS, frame, png_bytes, trajectory_frame
-from .goals import Goal, sample_goals
+from .features import (
+    ACTION_NAMES,
+    FRAME_NS,
+    PAIR_KINDS,
+    frame,
+    pair_values,
+    panorama_values,
+    png_bytes,
+    trajectory_frame,
+)
+from .goals import Goal, sample_goals, split_counts
 from .manifest import file_sha256
 from .navmap import NavMap
+from .pairs import pair_episodes, sample_pairs
 from .pose import Pose2D
 from .rawlog import RawLogWriter
 from .scenes import load_scene
-from .shards import Shard, plan_path, summary, write_record
+from .shards import Shard, episode_shards, panorama_shards, plan_path, summary, write_record
 from .simulator import Action, Simulator, panorama_poses
 from .writer import DataFile
 
-_STREAM_GOALS, _STREAM_STARTS = 1, 2  # seed streams: np.random.default_rng([seed, stream, ...])
+# seed streams: np.random.default_rng([seed, stream, ...])
+_STREAM_GOALS, _STREAM_STARTS, _STREAM_VIEWS, _STREAM_PAIRS = 1, 2, 3, 4
 _world: dict = {}
 
 
 def starts_rng(config: BuildConfig, goal_index: int) -> np.random.Generator:
     """The generator of goal ``goal_index``'s trajectory starts."""
     return np.random.default_rng([config.seed, _STREAM_STARTS, goal_index])
+
+
+def views_rng(config: BuildConfig, episode: int) -> np.random.Generator:
+    """The generator of autoencoder episode ``episode``'s view poses."""
+    return np.random.default_rng([config.seed, _STREAM_VIEWS, episode])
+
+
+def pairs_rng(config: BuildConfig, goal_index: int) -> np.random.Generator:
+    """The generator of goal ``goal_index``'s pairs."""
+    return np.random.default_rng([config.seed, _STREAM_PAIRS, goal_index])
 
 
 def goal_set(config: BuildConfig, navmap: NavMap) -> list[Goal]:
@@ -79,6 +101,7 @@ class GoalPlan:
     goal: int
     trajectories: list[Trajectory]
     rejections: Counter
+    seconds: float = 0.0  # the worker time planning took
 
     @property
     def frames(self) -> int:
@@ -98,6 +121,7 @@ class GoalPlan:
             "plans": np.concatenate([t.plan for t in ts]) if ts else np.zeros((0, 2)),
             "plan_lengths": np.array([len(t.plan) for t in ts], np.int64),
             "rejections": np.array(json.dumps(dict(self.rejections))),
+            "seconds": np.array(self.seconds, np.float64),
         }
         path.parent.mkdir(parents=True, exist_ok=True)
         tmp = path.with_name(path.name + ".partial")
@@ -119,7 +143,8 @@ class GoalPlan:
                 np.split(a["poses"], cuts), np.split(a["actions"], cuts), a["ends"],
                 a["scalars"], np.split(a["plans"], plan_cuts), strict=True)
         ] if len(a["lengths"]) else []
-        return cls(goal.index, trajectories, Counter(json.loads(str(a["rejections"]))))
+        return cls(goal.index, trajectories, Counter(json.loads(str(a["rejections"]))),
+                   float(a["seconds"]))
 
 
 def plan_goal(config: BuildConfig, g: int, staging: Path | None = None) -> GoalPlan | int:
@@ -127,11 +152,12 @@ def plan_goal(config: BuildConfig, g: int, staging: Path | None = None) -> GoalP
     shard's render job and only their frame count returned (jobs pass files, not big
     arguments: a broken pool cannot then hang on a full pipe)."""
     _, navmap, sim, goals = world(config)
+    t0 = time.perf_counter()  # the world is built once per worker: not counted
     rejections: Counter = Counter()
     trajectories = expert_trajectories(sim, navmap, goals[g], config.episodes_per_goal()[g],
                                        starts_rng(config, g), rejections,
                                        factor=PLANNER["factor"])
-    plan = GoalPlan(g, trajectories, rejections)
+    plan = GoalPlan(g, trajectories, rejections, time.perf_counter() - t0)
     if staging is None:
         return plan
     plan.save(plan_path(staging, g))
@@ -158,13 +184,15 @@ def open_raw_log(config: BuildConfig, path: Path, rename_on_close: bool = True
 
 
 def _write_shard(config: BuildConfig, shard: Shard, staging: Path, episodes, rows: list[dict],
-                 rejections: Counter, raw_files: list[Path],
-                 log: RawLogWriter | None = None) -> dict:
+                 rejections: Counter, raw_files: list[Path], log: RawLogWriter | None,
+                 t0: float) -> dict:
     """Write a shard's episodes (``episodes`` yields each one's frames and PNGs) into its data
     file and close the shard's raw log if it has one; then give the data file and the raw logs
     (``raw_files``, written as ``<name>.partial``) their names, and write the record, which
     marks the shard finished. Until then every file of the shard ends in ``.partial``.
-    Returns the record's summary (the main process reads the rest from the file)."""
+    ``t0``: ``time.perf_counter()`` when the shard's work began (moved back by the time its
+    goals' planning took), for its worker seconds. Returns the record's summary (the main
+    process reads the rest from the file)."""
     data = DataFile(staging, shard.number, shard.kind, config.resolution, shard.first_episode,
                     shard.first_index)
     try:
@@ -182,7 +210,7 @@ def _write_shard(config: BuildConfig, shard: Shard, staging: Path, episodes, row
         files[path.relative_to(staging).as_posix()] = {"size": path.stat().st_size,
                                                        "sha256": file_sha256(path)}
     record = {"shard": shard.to_dict(), "episodes": records, "rows": rows, "files": files,
-              "rejections": dict(rejections)}
+              "rejections": dict(rejections), "seconds": time.perf_counter() - t0}
     write_record(staging, shard, record)
     for g in shard.goals if shard.kind == "trajectories" else ():
         plan_path(staging, g).unlink(missing_ok=True)  # rendered: the record has all of it
@@ -194,33 +222,118 @@ def _render(sim: Simulator, poses) -> tuple[list, list[bytes]]:
     return views, [png_bytes(v.rgb) for v in views]
 
 
-def panorama_shard(config: BuildConfig, shard: Shard, staging: Path) -> dict:
-    """Render and write the panoramas of a shard's goals (8 frames each, view 0 at the goal's
-    heading); with raw logs, one MCAP file for the shard."""
-    _, _, sim, goals = world(config)
-    log = (open_raw_log(config, staging / "raw" / f"panoramas-{shard.goals.start:06d}.mcap",
+@dataclass(frozen=True)
+class _Stills:
+    """One episode of still views: where they are taken, each frame's own values, and what
+    its raw log records (a metadata record, and per frame the goal and the pair label)."""
+
+    poses: list[Pose2D]
+    values: list[dict]
+    metadata: dict[str, str]
+    goal: Pose2D | None = None
+    pairs: list[dict] | None = None
+
+
+def _stills_shard(config: BuildConfig, shard: Shard, staging: Path, name: str, episodes,
+                  rows: list[dict], rejections: Counter) -> dict:
+    """Render and write a shard of still-view episodes (``episodes`` yields ``_Stills``); with
+    raw logs, one MCAP file ``raw/<name>-<first episode>.mcap`` for the shard (log time =
+    global frame index / FPS)."""
+    _, _, sim, _ = world(config)
+    t0 = time.perf_counter()
+    log = (open_raw_log(config, staging / "raw" / f"{name}-{shard.first_episode:06d}.mcap",
                         rename_on_close=False) if config.raw else None)
 
-    def episodes():
-        for g in shard.goals:
-            goal = goals[g]
-            poses = panorama_poses(goal.pose)
-            views, pngs = _render(sim, poses)
+    def frames():
+        index = shard.first_index
+        for e, ep in zip(shard.episodes, episodes, strict=True):
+            views, pngs = _render(sim, ep.poses)
             if log is not None:
-                log.add_metadata(f"goal-{g:06d}", {"index": str(g), "split": goal.split})
-                for v, (pose, view) in enumerate(zip(poses, views, strict=True)):
-                    log.write_frame((8 * g + v) * FRAME_NS, pose, view.rgb, view.depth,
-                                    goal=goal.pose, png=pngs[v])
-            gi = np.array([g], np.int64)
-            yield [frame(view.rgb, view.depth, pose, **{"goal.index": gi,
-                                                        "view.index": np.array([v], np.int64)})
-                   for v, (pose, view) in enumerate(zip(poses, views, strict=True))], pngs
+                log.add_metadata(f"episode-{e:06d}", ep.metadata)
+                for k, (pose, view) in enumerate(zip(ep.poses, views, strict=True)):
+                    log.write_frame((index + k) * FRAME_NS, pose, view.rgb, view.depth,
+                                    goal=ep.goal, png=pngs[k],
+                                    pair=ep.pairs[k] if ep.pairs else None)
+            index += len(views)
+            yield [frame(view.rgb, view.depth, pose, **values)
+                   for pose, view, values in zip(ep.poses, views, ep.values, strict=True)], pngs
 
+    return _write_shard(config, shard, staging, frames(), rows, rejections,
+                        [log.path] if log else [], log, t0)
+
+
+def panorama_shard(config: BuildConfig, shard: Shard, staging: Path) -> dict:
+    """The panoramas of a shard's goals: 8 frames each, view 0 at the goal's heading."""
+    goals = world(config)[3]
+    episodes = (_Stills(panorama_poses(goals[g].pose),
+                        [panorama_values(g, v) for v in range(8)],
+                        {"index": str(g), "goal_index": str(g), "split": goals[g].split},
+                        goal=goals[g].pose) for g in shard.goals)
     rows = [{"goal_index": g, "split": goals[g].split, "goal_x": goals[g].pose.x,
              "goal_y": goals[g].pose.y, "goal_yaw": goals[g].pose.yaw, "num_frames": 8}
             for g in shard.goals]
-    return _write_shard(config, shard, staging, episodes(), rows, Counter(),
-                        [log.path] if log else [], log)
+    return _stills_shard(config, shard, staging, "panoramas", episodes, rows, Counter())
+
+
+def view_split(config: BuildConfig) -> int:
+    """Train episodes of the autoencoder views: the first 90 % (views are iid)."""
+    return split_counts(len(config.view_episodes()), VIEW_TEST_FRACTION)[0]
+
+
+def view_shard(config: BuildConfig, shard: Shard, staging: Path) -> dict:
+    """Autoencoder views: each episode's views at free poses with uniform headings, drawn
+    from the episode's own generator."""
+    navmap = world(config)[1]
+    lengths, n_train = config.view_episodes(), view_split(config)
+    split = {e: "train" if e < n_train else "test" for e in shard.episodes}
+    episodes = (_Stills(poses, [{}] * len(poses), {"index": str(e), "split": split[e]})
+                for e in shard.episodes
+                for poses in [navmap.sample_poses(views_rng(config, e), lengths[e])])
+    rows = [{"split": split[e], "num_frames": lengths[e]} for e in shard.episodes]
+    return _stills_shard(config, shard, staging, "views", episodes, rows, Counter())
+
+
+def pair_shard(config: BuildConfig, shard: Shard, staging: Path) -> dict:
+    """Goal pairs: each of the shard's goals' pairs drawn from the goal's own generator (in
+    every shard that holds some of them), cut into episodes by ``pair_episodes``."""
+    _, navmap, _, goals = world(config)
+    layout, per_goal = pair_episodes(config), config.per_goal(config.pairs)
+    rejections: Counter = Counter()
+    drawn = {}
+    for g in shard.goals:
+        counted: Counter = Counter()
+        drawn[g] = sample_pairs(navmap, goals[g].pose, per_goal[g], pairs_rng(config, g),
+                                counted)
+        if any(layout[e][:2] == (g, 0) for e in shard.episodes):  # count a goal once
+            rejections.update(counted)
+    episodes, rows = [], []
+    for e in shard.episodes:
+        g, a, b = layout[e]
+        goal, pairs = goals[g], drawn[g][a:b]
+        kinds = Counter(p.kind for p in pairs)
+        episodes.append(_Stills(
+            [p.pose for p in pairs],
+            [pair_values(p.label, p.kind, g, goal.pose) for p in pairs],
+            {"index": str(e), "goal_index": str(g), "split": goal.split}, goal=goal.pose,
+            pairs=[{"label": p.label, "kind": PAIR_KINDS[p.kind], "goal_index": g}
+                   for p in pairs]))
+        rows.append({"goal_index": g, "split": goal.split, "goal_x": goal.pose.x,
+                     "goal_y": goal.pose.y, "goal_yaw": goal.pose.yaw, "num_frames": b - a,
+                     **{f"{name}s": kinds[k] for k, name in enumerate(PAIR_KINDS)}})
+    return _stills_shard(config, shard, staging, "pairs", episodes, rows, rejections)
+
+
+def fixed_shards(config: BuildConfig, kind: str) -> list[Shard]:
+    """The shards of a kind whose episode lengths the config fixes (all but trajectories)."""
+    if kind == "panoramas":
+        return panorama_shards(config.goals)
+    if kind == "autoencoder":
+        return episode_shards(kind, config.view_episodes())
+    layout = pair_episodes(config)
+    return episode_shards(kind, [b - a for _, a, b in layout], [g for g, _, _ in layout])
+
+
+SHARD_JOBS = {"panoramas": panorama_shard, "autoencoder": view_shard, "goal_pairs": pair_shard}
 
 
 def trajectory_shard(config: BuildConfig, shard: Shard, staging: Path) -> dict:
@@ -228,6 +341,7 @@ def trajectory_shard(config: BuildConfig, shard: Shard, staging: Path) -> dict:
     before each action, and the action); with raw logs, one MCAP file per episode."""
     _, _, sim, goals = world(config)
     plans = [GoalPlan.load(plan_path(staging, g), goals[g]) for g in shard.goals]
+    t0 = time.perf_counter() - sum(p.seconds for p in plans)
     trajectories = [t for p in plans for t in p.trajectories]
 
     def episodes():
@@ -253,7 +367,7 @@ def trajectory_shard(config: BuildConfig, shard: Shard, staging: Path) -> dict:
     raw_files = [staging / "raw" / f"episode-{shard.first_episode + k:06d}.mcap"
                  for k in range(len(trajectories))] if config.raw else []
     return _write_shard(config, shard, staging, episodes(),
-                        [trajectory_row(t) for t in trajectories], rejections, raw_files)
+                        [trajectory_row(t) for t in trajectories], rejections, raw_files, None, t0)
 
 
 def trajectory_row(t: Trajectory) -> dict:

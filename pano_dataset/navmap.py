@@ -143,15 +143,26 @@ class NavMap:
         return cost
 
     def line_of_sight(self, a: tuple[float, float], b: tuple[float, float]) -> bool:
-        """True when every cell on the segment a-b is free."""
+        """True when every cell on the segment a-b is free (the robot can drive it)."""
+        cells = self._segment_cells(a, b)
+        return cells is not None and bool(self.free[cells].all())
+
+    def in_view(self, a: tuple[float, float], b: tuple[float, float]) -> bool:
+        """True when nothing in the robot's height band stands on the segment a-b."""
+        cells = self._segment_cells(a, b)
+        return cells is not None and not self.blocked[cells].any()
+
+    def _segment_cells(self, a: tuple[float, float], b: tuple[float, float]):
+        """The cells (rows, columns) a segment crosses, sampled every half cell; None when it
+        leaves the map."""
         n = max(2, int(math.hypot(b[0] - a[0], b[1] - a[1]) / (self.resolution * 0.5)) + 1)
         xs = np.linspace(a[0], b[0], n)
         ys = np.linspace(a[1], b[1], n)
         i = np.floor((ys - self.origin[1]) / self.resolution).astype(np.int64)
         j = np.floor((xs - self.origin[0]) / self.resolution).astype(np.int64)
         if i.min() < 0 or j.min() < 0 or i.max() >= self.shape[0] or j.max() >= self.shape[1]:
-            return False
-        return bool(self.free[i, j].all())
+            return None
+        return i, j
 
     def shortest_path(self, a: tuple[float, float], b: tuple[float, float]) -> np.ndarray:
         """Shortest free path from a to b as (N, 2) metres: 8-connected Dijkstra with Euclidean

@@ -16,20 +16,28 @@ from pathlib import Path
 
 import numpy as np
 
-from .features import png_bytes
+from .features import ACTION_NAMES, PAIR_KINDS, png_bytes
 from .pose import Pose2D
 
 TOPICS = {
     "rgb": "/camera/rgb", "depth": "/camera/depth", "calibration": "/camera/calibration",
     "pose": "/robot/pose", "tf": "/tf", "goal": "/nav/goal", "plan": "/nav/plan",
-    "action": "/nav/action", "map": "/map",
+    "action": "/nav/action", "map": "/map", "pair": "/pair/label",
 }
 ACTION_SCHEMA = {
     "type": "object", "title": "pano.Action",
-    "properties": {"action": {"type": "string", "enum": ["forward", "left", "right", "stop"]},
-                   "index": {"type": "integer", "minimum": 0, "maximum": 3}},
+    "properties": {"action": {"type": "string", "enum": ACTION_NAMES},
+                   "index": {"type": "integer", "minimum": 0, "maximum": len(ACTION_NAMES) - 1}},
     "required": ["action", "index"],
 }
+PAIR_SCHEMA = {
+    "type": "object", "title": "pano.PairLabel",
+    "properties": {"label": {"type": "integer", "minimum": 0, "maximum": 1},
+                   "kind": {"type": "string", "enum": PAIR_KINDS},
+                   "goal_index": {"type": "integer", "minimum": 0}},
+    "required": ["label", "kind", "goal_index"],
+}
+JSON_SCHEMAS = {"action": ACTION_SCHEMA, "pair": PAIR_SCHEMA}  # topic key -> its JSON schema
 MAP_CELL = 0.05  # metres per cell of the /map grid
 # base_link (x forward, y left, z up) -> camera optical frame (z forward, x right, y down)
 _OPTICAL = (-0.5, 0.5, -0.5, 0.5)
@@ -85,8 +93,9 @@ class RawLogWriter:
     def _channel(self, key: str, message_class=None) -> int:
         if key not in self._channels:
             if message_class is None:
-                schema = self._writer.register_schema(
-                    "pano.Action", "jsonschema", json.dumps(ACTION_SCHEMA).encode())
+                spec = JSON_SCHEMAS[key]
+                schema = self._writer.register_schema(spec["title"], "jsonschema",
+                                                      json.dumps(spec).encode())
                 encoding = "json"
             else:
                 from mcap_protobuf.schema import build_file_descriptor_set
@@ -146,9 +155,10 @@ class RawLogWriter:
 
     def write_frame(self, t_ns: int, pose: Pose2D, rgb: np.ndarray, depth: np.ndarray,
                     action: str | None = None, goal: Pose2D | None = None,
-                    png: bytes | None = None) -> None:
+                    png: bytes | None = None, pair: dict | None = None) -> None:
         """One camera frame at ``pose`` (depth: uint16 mm, (H, W) or (H, W, 1)), with the
-        action taken there and the goal, if any (``png``: ``rgb`` already encoded)."""
+        action taken there, the goal and the goal-pair label, if any (``png``: ``rgb``
+        already encoded)."""
         from foxglove_schemas_protobuf.CompressedImage_pb2 import CompressedImage
         from foxglove_schemas_protobuf.FrameTransform_pb2 import FrameTransform
         from foxglove_schemas_protobuf.PoseInFrame_pb2 import PoseInFrame
@@ -179,8 +189,9 @@ class RawLogWriter:
             self._write("goal", t_ns, PoseInFrame(timestamp=stamp, frame_id="map",
                                                   pose=_pose(goal)))
         if action is not None:
-            names = ACTION_SCHEMA["properties"]["action"]["enum"]
-            self._write("action", t_ns, {"action": action, "index": names.index(action)})
+            self._write("action", t_ns, {"action": action, "index": ACTION_NAMES.index(action)})
+        if pair is not None:
+            self._write("pair", t_ns, pair)
 
     def add_metadata(self, name: str, data: dict[str, str]) -> None:
         """A metadata record (written with the summary when the file is closed)."""

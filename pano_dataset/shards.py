@@ -18,6 +18,7 @@ from pathlib import Path
 
 PANORAMA_GOALS = 125  # goals per panoramas shard: 1000 frames, one raw log file
 TRAJECTORY_GOALS = 1  # goals per trajectories shard: its ~10 trajectories (~1,200 frames)
+EPISODES_PER_SHARD = 10  # autoencoder and goal pairs: <= 10 x 100 frames, one raw log file
 RECORDS = "pano/shards"
 PLANS = "pano/plans"  # a goal's planned trajectories, from its plan job to its shard's job
 
@@ -26,14 +27,19 @@ PLANS = "pano/plans"  # a goal's planned trajectories, from its plan job to its 
 class Shard:
     kind: str
     number: int  # shard number = its data file number
-    goals: range
-    first_episode: int  # global index of its first episode
+    goals: range  # the goals its episodes belong to (none for autoencoder views)
+    episodes: range  # global indices of its episodes
     first_index: int  # global index of its first frame
 
+    @property
+    def first_episode(self) -> int:
+        return self.episodes.start
+
     def to_dict(self) -> dict:
-        return {"kind": self.kind, "number": self.number, "goals": [self.goals.start,
-                                                                    self.goals.stop],
-                "first_episode": self.first_episode, "first_index": self.first_index}
+        return {"kind": self.kind, "number": self.number,
+                "goals": [self.goals.start, self.goals.stop],
+                "episodes": [self.episodes.start, self.episodes.stop],
+                "first_index": self.first_index}
 
 
 def goal_ranges(kind: str, goals: int) -> list[range]:
@@ -44,8 +50,22 @@ def goal_ranges(kind: str, goals: int) -> list[range]:
 def panorama_shards(goals: int) -> list[Shard]:
     """The panoramas shards: 8 frames per goal, so their offsets are known up front (those
     of trajectories shards come from planning, goal by goal)."""
-    return [Shard("panoramas", n, r, r.start, 8 * r.start)
+    return [Shard("panoramas", n, r, r, 8 * r.start)
             for n, r in enumerate(goal_ranges("panoramas", goals))]
+
+
+def episode_shards(kind: str, lengths: list[int], goals: list[int] | None = None
+                   ) -> list[Shard]:
+    """Shards of ``EPISODES_PER_SHARD`` consecutive episodes of known ``lengths`` (frames);
+    ``goals``: each episode's goal, if episodes belong to goals."""
+    shards, index = [], 0
+    for n, a in enumerate(range(0, len(lengths), EPISODES_PER_SHARD)):
+        episodes = range(a, min(a + EPISODES_PER_SHARD, len(lengths)))
+        covered = (range(goals[episodes.start], goals[episodes.stop - 1] + 1) if goals
+                   else range(0))
+        shards.append(Shard(kind, n, covered, episodes, index))
+        index += sum(lengths[e] for e in episodes)
+    return shards
 
 
 def record_path(staging: Path, number: int) -> Path:
@@ -83,5 +103,8 @@ def finished_shards(staging: Path) -> dict[int, dict]:
 
 
 def summary(record: dict) -> dict:
+    """What the main process keeps of a shard: its files, episodes, frames and the worker
+    seconds it took (planning included)."""
     return {"files": sorted(record["files"]), "episodes": len(record["episodes"]),
-            "frames": sum(e["length"] for e in record["episodes"])}
+            "frames": sum(e["length"] for e in record["episodes"]),
+            "seconds": record["seconds"]}

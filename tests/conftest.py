@@ -47,11 +47,12 @@ def house2_sim(house2):
 
 @pytest.fixture(scope="session")
 def tiny_build():
-    """A tiny house2 build (panoramas + trajectories) at $HF_LEROBOT_HOME/pano/."""
+    """A tiny house2 build (every kind) at $HF_LEROBOT_HOME/pano/."""
     from pathlib import Path
 
     from pano_dataset.cli import main
+    from pano_dataset.config import KINDS
 
     assert main(["build", "--env", "house2", "--preset", "tiny", "--workers", "2"]) == 0
     home = Path(os.environ["HF_LEROBOT_HOME"]) / "pano"
-    return {"panoramas": home / "house2-panoramas", "trajectories": home / "house2-trajectories"}
+    return {kind: home / f"house2-{kind}" for kind in KINDS}

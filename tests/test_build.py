@@ -6,34 +6,19 @@ import sys
 from pathlib import Path
 
 import numpy as np
-import pyarrow.parquet as pq
 import pytest
+from helpers import episodes, frames_table, manifest
 
-from pano_dataset.build import estimate_build
+from pano_dataset.build import estimate
 from pano_dataset.cli import main
 from pano_dataset.config import BuildConfig, preset_values
+from pano_dataset.executor import LocalExecutor
 from pano_dataset.pose import Pose2D
 from pano_dataset.scenes import load_scene
 from pano_dataset.simulator import Action, Simulator
 
 TRAJ = "pano/house2-trajectories"
 PANO = "pano/house2-panoramas"
-
-
-def episodes(root):
-    return pq.read_table(root / "pano" / "episodes.parquet").to_pandas()
-
-
-def frames_table(root, columns):
-    """The columns of every data file of a root, in order."""
-    import pyarrow as pa
-
-    return pa.concat_tables(pq.read_table(p, columns=columns)
-                            for p in sorted((root / "data").rglob("*.parquet")))
-
-
-def manifest(root):
-    return json.loads((root / "pano" / "manifest.json").read_text())
 
 
 def test_stock_loader_finds_the_roots_without_root(tiny_build):
@@ -136,21 +121,24 @@ def test_other_config_is_refused_without_overwrite(tiny_build, capsys):
 def test_build_is_deterministic_and_overwrite_replaces(tiny_build, tmp_path):
     args = ["build", "--env", "house2", "--preset", "tiny", "--out", str(tmp_path)]
     assert main([*args, "--workers", "1"]) == 0
-    ours, reference = manifest(tmp_path / "house2-trajectories"), manifest(
-        tiny_build["trajectories"])
-    assert ours["config_sha256"] == reference["config_sha256"]
-    assert ours["content_sha256"] == reference["content_sha256"]
+    for kind, root in tiny_build.items():  # every kind: the same data on 1 and 2 workers
+        ours, reference = manifest(tmp_path / root.name), manifest(root)
+        assert ours["config_sha256"] == reference["config_sha256"], kind
+        assert ours["content_sha256"] == reference["content_sha256"], kind
     assert main([*args, "--seed", "5", "--overwrite"]) == 0
-    assert manifest(tmp_path / "house2-trajectories")["content_sha256"] != ours["content_sha256"]
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["house2-panoramas",
-                                                          "house2-trajectories"]
+    for root in tiny_build.values():
+        assert manifest(tmp_path / root.name)["content_sha256"] != manifest(root)[
+            "content_sha256"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(r.name
+                                                                for r in tiny_build.values())
 
 
 def test_dry_run_estimate_is_close_to_the_real_size(tiny_build, capsys):
     scene = load_scene("house2")
     config = BuildConfig(env="house2", scene_sha256=scene.sha256, workers=2,
                          **preset_values("tiny", "house2"))
-    est = estimate_build(config)
+    with LocalExecutor(2) as ex:
+        est = estimate(config, ex, config.kinds())
     for kind, root in tiny_build.items():
         real = sum(p.stat().st_size for p in root.rglob("*") if p.is_file())
         assert abs(est.bytes[kind] - real) <= 0.3 * real, (kind, est.bytes[kind], real)
@@ -170,6 +158,8 @@ def test_dry_run_estimate_is_close_to_the_real_size(tiny_build, capsys):
     (["--repo-prefix", "a/b"], "invalid repo prefix"),
     (["--workers", "0"], "--workers must be a positive integer"),
     (["--kind", "maps"], "invalid choice: 'maps'"),
+    (["--views", "150"], "--views must be an integer >= 200"),
+    (["--pairs", "3"], "--pairs must be an integer >= --goals (4"),
     (["--env", "house9"], "unknown env 'house9'"),
 ])
 def test_bad_input_fails_before_any_work(tmp_path, extra, message):

@@ -61,7 +61,7 @@ def test_info_describes_a_root_and_a_folder_of_roots(tiny_build, capsys):
     traj = tiny_build["trajectories"]
     assert main(["info", str(traj.parent), "--json"]) == 0
     rows = {r["kind"]: r for r in json.loads(capsys.readouterr().out)}
-    assert set(rows) == {"panoramas", "trajectories"}
+    assert set(rows) == set(tiny_build)
     manifest = json.loads((traj / "pano" / "manifest.json").read_text())
     t = rows["trajectories"]
     assert (t["episodes"], t["frames"]) == (8, manifest["counts"]["frames"])
@@ -70,9 +70,13 @@ def test_info_describes_a_root_and_a_folder_of_roots(tiny_build, capsys):
     assert t["config_sha256"] == manifest["config_sha256"] and t["config"]["episodes"] == 8
     assert t["size_bytes"] == sum(p.stat().st_size for p in traj.rglob("*") if p.is_file())
     assert t["raw_logs"] == 8 and rows["panoramas"]["episodes"] == 4
+    a, p = rows["autoencoder"], rows["goal_pairs"]
+    assert (a["episodes"], a["frames"], a["config"]["views"]) == (2, 200, 200)
+    assert a["splits"] == {"train": "0:1", "test": "1:2"}
+    assert p["frames"] == 2 * 16 and p["config"]["pairs"] == 16
     assert main(["info", str(traj)]) == 0
     out = capsys.readouterr().out
-    assert "| house2-trajectories | trajectories | 1.0.0 | 8 |" in out
+    assert f"| house2-trajectories | trajectories | {t['dataset_version']} | 8 |" in out
 
 
 def test_info_on_something_else_is_a_one_line_error(tmp_path):

@@ -68,7 +68,7 @@ def test_topics_schemas_and_metadata(house2_sim, house2_map, tmp_path):
         "/tf": "foxglove.FrameTransform", "/nav/goal": "foxglove.PoseInFrame",
         "/nav/plan": "foxglove.PosesInFrame", "/nav/action": "pano.Action",
         "/map": "foxglove.Grid"}
-    assert set(TOPICS.values()) == set(topics)
+    assert set(TOPICS.values()) - {"/pair/label"} == set(topics)  # pairs: tests/test_pairs.py
     assert meta["episode"] == {"index": "0", "split": "train"} and meta["pano"]["env"] == "house2"
     assert summary.statistics.channel_message_counts  # a summary section: the file is finished
 

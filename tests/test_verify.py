@@ -12,7 +12,7 @@ from pano_dataset.cli import main
 
 @pytest.fixture
 def copy(tiny_build, tmp_path):
-    """Both roots of the tiny build, copied (sharing a build is copying its folders)."""
+    """Every root of the tiny build, copied (sharing a build is copying its folders)."""
     for root in tiny_build.values():
         shutil.copytree(root, tmp_path / root.name)
     return tmp_path
@@ -33,7 +33,7 @@ def test_a_clean_build_and_its_copy_pass(tiny_build, copy, capsys):
     assert main(["verify", str(tiny_build["trajectories"].parent)]) == 0
     assert main(["verify", str(copy)]) == 0
     out = capsys.readouterr().out
-    assert out.count(": ok") == 4
+    assert out.count(": ok") == 2 * len(tiny_build)
 
 
 def _data(root):
@@ -74,6 +74,15 @@ def test_each_corruption_is_caught(copy, case):
         assert f"{target}: broken MCAP" in r.stdout
     if case == "missing file":
         assert f"{target}: missing" in r.stdout
+
+
+@pytest.mark.parametrize("kind,what", [("autoencoder", "data"), ("goal_pairs", "raw")])
+def test_corruption_of_the_other_kinds_is_caught(copy, kind, what):
+    root = copy / f"house2-{kind}"
+    target = sorted((root / what).rglob("*.parquet" if what == "data" else "*.mcap"))[-1]
+    _flip(target, target.stat().st_size // 2)
+    r = verify(root)
+    assert r.returncode == 1 and str(target) in r.stdout, r.stdout
 
 
 def test_verify_of_something_else_is_a_one_line_error(tmp_path):

@@ -79,6 +79,12 @@ class Scene:
         return sum(r.area for r in self.rooms) + sum(d.width * d.wall_thickness for d in self.doors)
 
     @property
+    def source(self) -> dict:
+        """Where the scene came from and its licence, for manifests and dataset cards (the
+        built-ins are pano's own, generated from their names)."""
+        return {"type": "built-in", "generator": self.generator, "license": "Apache-2.0"}
+
+    @property
     def room_count(self) -> int:
         return sum(1 for r in self.rooms if r.kind == "room")
 
