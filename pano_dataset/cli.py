@@ -36,6 +36,10 @@ def cmd_envs(args: argparse.Namespace) -> int:
 
 
 def cmd_show(args: argparse.Namespace) -> int:
+    if (args.path is None) == (args.env is None):
+        raise PanoError("show needs either a dataset PATH or --env NAME (not both)")
+    if args.path is not None:
+        return _show_dataset(Path(args.path), args.out)
     from .scenes import load_scene
     from .simulator import check_resolution, resolve_renderer
 
@@ -53,6 +57,19 @@ def cmd_show(args: argparse.Namespace) -> int:
     show_env(scene, out, robot, resolution=args.resolution, views=args.views, seed=args.seed,
              renderer=args.renderer)
     print(f"wrote {out}")
+    return 0
+
+
+def _show_dataset(path: Path, out: str | None) -> int:
+    from .info import find_roots
+    from .show_dataset import show_dataset
+
+    roots = find_roots(path)  # a bad PATH fails here, before the default folder is named
+    folder = Path(out) if out else Path(f"{roots[0].name.rsplit('-', 1)[0]}-show")
+    if folder.suffix.lower() == ".png":
+        raise PanoError(f"--out must name a folder for a dataset PATH, got {folder}")
+    for written in show_dataset(path, folder):
+        print(f"wrote {written}")
     return 0
 
 
@@ -136,9 +153,17 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("envs", help="list the built-in environments")
     p.set_defaults(func=cmd_envs)
 
-    p = sub.add_parser("show", help="write a PNG of an environment: map, rooms, doors, views")
-    p.add_argument("--env", required=True, help="built-in environment name (see `envs`)")
-    p.add_argument("--out", help="PNG file to write (default: ENV.png)")
+    p = sub.add_parser("show", help="pictures of built datasets (PATH) or of an environment "
+                       "(--env)", description="With PATH (a dataset root or a folder of roots): "
+                       "PNGs of the data - trajectories on the map with train and test goals, "
+                       "panorama strips, labelled goal pairs, autoencoder views, rejection "
+                       "statistics - and a Markdown summary, into --out DIR (default "
+                       "<env>-show/). With --env: one PNG of the environment - map, rooms, "
+                       "doors and sample views.")
+    p.add_argument("path", metavar="PATH", nargs="?", help="a dataset root or folder of roots")
+    p.add_argument("--env", help="built-in environment name (see `envs`)")
+    p.add_argument("--out", help="with PATH: the folder to write (default: <env>-show/); "
+                   "with --env: the PNG file (default: ENV.png)")
     p.add_argument("--resolution", type=int, default=128, help="view size in pixels (square)")
     p.add_argument("--views", type=int, default=8, help="number of sample views")
     p.add_argument("--seed", type=int, default=0, help="seed of the sample view poses")

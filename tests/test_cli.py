@@ -84,3 +84,24 @@ def test_info_on_something_else_is_a_one_line_error(tmp_path):
         r = run("info", str(path))
         assert r.returncode == 2 and "Traceback" not in r.stderr
         assert str(path) in r.stderr
+
+
+def test_show_path_draws_the_built_datasets(tiny_build, tmp_path, capsys):
+    out = tmp_path / "pictures"
+    assert main(["show", str(tiny_build["trajectories"].parent), "--out", str(out)]) == 0
+    names = sorted(p.name for p in out.iterdir())
+    assert names == ["house2-autoencoder.png", "house2-map.png", "house2-pairs.png",
+                     "house2-panoramas.png", "house2-statistics.png", "house2-summary.md"]
+    for p in out.glob("*.png"):
+        data = p.read_bytes()
+        assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 10_000, p.name
+    summary = (out / "house2-summary.md").read_text()
+    assert "| house2-goal_pairs | goal_pairs |" in summary and "rejected candidates" in summary
+    assert f"wrote {out / 'house2-map.png'}" in capsys.readouterr().out
+
+
+def test_show_needs_a_path_or_an_env(tmp_path):
+    for args in ((), ("--env", "house2", str(tmp_path)), (str(tmp_path / "missing"),)):
+        r = run("show", *args)
+        assert r.returncode == 2 and "Traceback" not in r.stderr, r.stderr
+        assert len([ln for ln in r.stderr.splitlines() if ln.strip()]) == 1
