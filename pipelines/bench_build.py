@@ -1,22 +1,27 @@
-"""Benchmark: what a trajectories build costs beyond rendering, per frame and end to end.
+"""Benchmark: what a build costs beyond rendering, per frame and end to end.
 
     python pipelines/bench_build.py [--env house1] [--goals 4] [--resolutions 64 128 256]
-                                    [--workers 1 N]
+                                    [--workers 1 N] [--kind trajectories|all] [--views V]
+                                    [--pairs P]
 
 1. The per-frame split (each stage timed alone on the same trajectories): plan (Dijkstra
    fields, tracebacks, discretization), collide (executing the actions with collision
    checks), render, PNG, parquet (arrow table, per-episode stats, file write) and MCAP (the
    raw logs) — on one worker, and on W workers at once (each timing its share of the goals:
    the per-frame costs under full load).
-2. End to end against the raw cost: a real ``build`` (panoramas + trajectories, raw logs on)
-   of ``--goals`` goals x 10 trajectories with W workers, then render-only of exactly the
-   poses it stored (read back from the datasets) with the same W workers. The ratio
-   end-to-end / render-only frames/s is the issue's target (>= 50 % at 128² in house1).
+2. Goal-pair sampling (positives, hard negatives with their line-of-sight checks, easy
+   negatives) in ms per pair, beside the render cost per frame.
+3. End to end against the raw cost: a real ``build`` (``--kind``: panoramas + trajectories by
+   default, or every kind with ``--views`` autoencoder views and ``--pairs`` pairs per class;
+   raw logs on) of ``--goals`` goals x 10 trajectories with W workers, then render-only of
+   exactly the poses it stored (read back from the datasets) with the same W workers. The
+   ratio end-to-end / render-only frames/s is the target (>= 50 % at 128² in house1).
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import tempfile
 import time
 from pathlib import Path
@@ -34,10 +39,12 @@ from pano_dataset.scenes import BUILTIN, load_scene
 from pano_dataset.writer import DataFile
 
 
-def config_for(env: str, goals: int, resolution: int, workers: int = 1, out=None) -> BuildConfig:
-    return BuildConfig(env=env, scene_sha256=load_scene(env).sha256, goals=goals,
-                       episodes=goals * STARTS_PER_GOAL, resolution=resolution, workers=workers,
-                       out=out)
+def config_for(env: str, goals: int, resolution: int, workers: int = 1, out=None,
+               kind: str = "trajectories", views: int = 200, pairs: int | None = None
+               ) -> BuildConfig:
+    return BuildConfig(env=env, scene_sha256=load_scene(env).sha256, kind=kind, goals=goals,
+                       episodes=goals * STARTS_PER_GOAL, views=views, pairs=pairs or goals,
+                       resolution=resolution, workers=workers, out=out)
 
 
 STAGES = ("render", "plan", "collide", "png", "parquet", "mcap")
@@ -94,25 +101,44 @@ def _render_poses(config: BuildConfig, poses: np.ndarray) -> int:
     return len(poses)
 
 
-def _stored_poses(out: Path, env: str) -> np.ndarray:
+def _stored_poses(config: BuildConfig) -> np.ndarray:
     import pyarrow as pa
     import pyarrow.parquet as pq
 
-    tables = [pq.read_table(p, columns=["observation.state"])
-              for kind in ("panoramas", "trajectories")
-              for p in sorted((out / f"{env}-{kind}" / "data").rglob("*.parquet"))]
+    tables = [pq.read_table(p, columns=["observation.state"]) for kind in config.kinds()
+              for p in sorted((config.root(kind) / "data").rglob("*.parquet"))]
     return np.stack(pa.concat_tables(tables)["observation.state"].to_numpy(zero_copy_only=False))
 
 
-def end_to_end(env: str, goals: int, resolution: int, workers: int) -> dict:
-    """Frames/s of a real build and of rendering the same poses, with ``workers`` workers."""
+def pair_sampling(env: str, goals: int, resolution: int, pairs: int) -> tuple[float, float]:
+    """(ms per pair sampled, ms per frame rendered) for ``pairs`` pairs per class shared among
+    ``goals`` goals, in this process."""
+    from collections import Counter
+
+    from pano_dataset.jobs import pairs_rng
+    from pano_dataset.pairs import sample_pairs
+
+    config = config_for(env, goals, resolution, pairs=pairs)
+    _, navmap, sim, goal_set = world(config)
+    t0 = time.perf_counter()
+    drawn = [p for g, n in enumerate(config.per_goal(pairs))
+             for p in sample_pairs(navmap, goal_set[g].pose, n, pairs_rng(config, g), Counter())]
+    t1 = time.perf_counter()
+    for p in drawn[:200]:
+        sim.render(p.pose)
+    t2 = time.perf_counter()
+    return 1000 * (t1 - t0) / len(drawn), 1000 * (t2 - t1) / min(200, len(drawn))
+
+
+def end_to_end(config: BuildConfig) -> dict:
+    """Frames/s of a real build and of rendering the same poses, with the same workers."""
     with tempfile.TemporaryDirectory() as tmp:
-        config = config_for(env, goals, resolution, workers, Path(tmp))
+        config = dataclasses.replace(config, out=Path(tmp))
         t0 = time.perf_counter()
         build(config, log=lambda *_: None)
         t_build = time.perf_counter() - t0
-        poses = _stored_poses(Path(tmp), env)
-    config = config_for(env, goals, resolution, workers)
+        poses = _stored_poses(config)
+    workers = config.workers
     chunks = np.array_split(poses, 8 * workers)
     with LocalExecutor(workers) as ex:
         t0 = time.perf_counter()
@@ -129,6 +155,9 @@ def main() -> None:
     parser.add_argument("--goals", type=int, default=4, help="goals (x10 trajectories)")
     parser.add_argument("--resolutions", type=int, nargs="+", default=[64, 128, 256])
     parser.add_argument("--workers", type=int, nargs="+", default=[1, default_workers()])
+    parser.add_argument("--kind", default="trajectories", choices=["trajectories", "all"])
+    parser.add_argument("--views", type=int, default=1000, help="with --kind all")
+    parser.add_argument("--pairs", type=int, default=500, help="with --kind all: per class")
     parser.add_argument("--skip-split", action="store_true")
     args = parser.parse_args()
     import lerobot.datasets.lerobot_dataset  # noqa: F401  (imported before any timing)
@@ -154,12 +183,24 @@ def main() -> None:
                       f"{ms['mcap']:.2f} | {total:.2f} | {100 * ms['render'] / total:.0f} % |",
                       flush=True)
         print()
-    print("end to end (real build, raw logs on) vs render-only of the same poses\n")
+    print("goal-pair sampling vs rendering, one process\n")
+    print("| res | pairs | sampling ms/pair | render ms/frame | sampling / render |")
+    print("|---|---|---|---|---|")
+    for res in args.resolutions:
+        with LocalExecutor(1) as ex:
+            sample, render = ex.submit(pair_sampling, args.env, args.goals, res,
+                                       args.pairs).result()
+        print(f"| {res}² | {2 * args.pairs} | {sample:.3f} | {render:.2f} | "
+              f"{100 * sample / render:.1f} % |", flush=True)
+    print()
+    print(f"end to end (real build of {args.kind}, raw logs on) vs render-only of the same "
+          "poses\n")
     print("| res | workers | frames | build frames/s | render-only frames/s | ratio |")
     print("|---|---|---|---|---|---|")
     for res in args.resolutions:
         for w in args.workers:
-            r = end_to_end(args.env, args.goals, res, w)
+            r = end_to_end(config_for(args.env, args.goals, res, w, kind=args.kind,
+                                      views=args.views, pairs=args.pairs))
             print(f"| {res}² | {w} | {r['frames']} | {r['build_fps']:.0f} | "
                   f"{r['render_fps']:.0f} | {100 * r['build_fps'] / r['render_fps']:.0f} % |",
                   flush=True)
