@@ -256,6 +256,16 @@ def test_no_raw_skips_the_logs(tmp_path):
     assert manifest(root)["config"]["raw_logs"] is False
 
 
+@pytest.mark.parametrize("kind,roots", [("autoencoder", ["autoencoder"]),
+                                        ("goal_pairs", ["goal_pairs", "panoramas"])])
+def test_one_kind_builds_alone_with_what_it_refers_to(tiny_build, tmp_path, kind, roots):
+    assert main(["build", "--env", "house2", "--preset", "tiny", "--kind", kind, "--no-raw",
+                 "--workers", "1", "--out", str(tmp_path)]) == 0
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(f"house2-{k}" for k in roots)
+    m = manifest(tmp_path / f"house2-{kind}")
+    assert m["config"]["raw_logs"] is False and m["kind"] == kind
+
+
 def test_a_goal_plan_survives_its_file_exactly(tmp_path):
     from pano_dataset.jobs import GoalPlan, plan_goal, world
 
