@@ -105,7 +105,8 @@ def _raw_logs(root: Path) -> list[str]:
 
 
 def _references(root: Path, manifest: dict) -> list[str]:
-    """Trajectories' ``goal.index`` within the goal set of their sibling panoramas root."""
+    """``goal.index`` (of trajectories and goal pairs) within the goal set of the sibling
+    panoramas root, whose content hash must be the one the manifest names."""
     import pyarrow.parquet as pq
 
     ref = manifest.get("panoramas")
@@ -115,7 +116,7 @@ def _references(root: Path, manifest: dict) -> list[str]:
     sibling = root.parent / name
     theirs = read_manifest(sibling)
     if theirs is None:
-        return [f"{sibling}: the panoramas root these trajectories point into is missing"]
+        return [f"{sibling}: the panoramas root this dataset's goal.index points into is missing"]
     if theirs.get("content_sha256") != ref.get("content_sha256"):
         return [f"{sibling}: its content hash differs from the one {root / MANIFEST} names"]
     goals = theirs.get("counts", {}).get("episodes", 0)
