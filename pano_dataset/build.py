@@ -196,7 +196,7 @@ def _assemble(config: BuildConfig, plan: KindPlan, staging: Path, shards: int,
     assert all(r["split"] == "train" for r in rows[:n_train]), "train episodes must come first"
     frames = write_meta(staging, config.repo_id(kind), kind, config.resolution, episodes(),
                         n_train)
-    scene, navmap = scene_and_map(config.env, config.robot)
+    scene, navmap = scene_and_map(config)
     write_episodes(staging, rows)
     write_scene(staging, scene, navmap)
     manifest = {
@@ -209,7 +209,7 @@ def _assemble(config: BuildConfig, plan: KindPlan, staging: Path, shards: int,
                    "rejected": sum(rejections.values()), "rejections": dict(rejections)},
         "raw_logs": {"written": config.raw, "files": sum(rel.startswith("raw/")
                                                          for rel in files)},
-        "shards": shards,
+        "shards": shards, "scene_source": scene_source(config, scene),
     }
     if panoramas is not None:
         manifest["panoramas"] = panoramas
@@ -314,6 +314,15 @@ def _run(config: BuildConfig, plans: list[KindPlan], ex: Executor, log) -> list[
     return [results[p.kind] for p in plans]
 
 
+def scene_source(config: BuildConfig, scene) -> dict:
+    """Where the scene came from: a built-in's name, or an imported file's path, format,
+    hashes, import options and the licence the user gave (``--license``)."""
+    if scene.source is None:
+        return {"format": "builtin", "name": config.env}
+    keep = ("path", "format", "sha256", "files", "options")
+    return {**{k: scene.source[k] for k in keep}, "license": config.license}
+
+
 def _result(future):
     try:
         return future.result()
@@ -348,7 +357,7 @@ def build(config: BuildConfig, dry_run: bool = False, log=print) -> list[KindRes
         for p in plans:
             log(f"{config.repo_id(p.kind)}: up to date at {p.root}")
         return [KindResult(p.kind, p.root, "up to date") for p in plans]
-    scene_and_map(config.env, config.robot)  # a robot that does not fit fails here, at once
+    scene_and_map(config)  # a robot that does not fit fails here, at once
     if dry_run:
         est = estimate_build(config)
         _log_estimate(config, est, list(est.frames), log)

@@ -19,6 +19,31 @@ def _robot(path: str | None):
     return RobotConfig.from_file(path) if path else RobotConfig()
 
 
+def _import_options(args: argparse.Namespace):
+    """The import options given on the command line (None where none was)."""
+    from .scenes import ImportOptions
+    from .scenes.sources import parse_floor
+
+    floor, floor_range = parse_floor(args.floor)
+    given = {"up_axis": args.up_axis, "scale": args.scale, "floor": floor,
+             "floor_range": floor_range, "wall_height": args.wall_height}
+    given = {k: v for k, v in given.items() if v is not None}
+    return ImportOptions(**given) if given else None
+
+
+def _open_env(args: argparse.Namespace):
+    """(scene, dataset name, import options) of ``--env`` and the import options."""
+    from .scenes import env_name, open_env
+    from .scenes.sources import is_path
+
+    options = _import_options(args)
+    if args.name is not None and not is_path(args.env):
+        raise PanoError(f"--name applies to imported files only, not to the built-in "
+                        f"{args.env!r}")
+    name = env_name(args.env, args.name)
+    return open_env(args.env, options, name), name, options
+
+
 def cmd_envs(args: argparse.Namespace) -> int:
     from .scenes import BUILTIN, load_scene
 
@@ -36,20 +61,22 @@ def cmd_envs(args: argparse.Namespace) -> int:
 
 
 def cmd_show(args: argparse.Namespace) -> int:
-    from .scenes import load_scene
     from .simulator import check_resolution, resolve_renderer
 
-    scene = load_scene(args.env)
     robot = _robot(args.robot)
+    out = Path(args.out) if args.out else None
+    if out is not None and out.suffix.lower() != ".png":
+        raise PanoError(f"--out must name a .png file, got {out}")
+    scene, name, _ = _open_env(args)
     check_resolution(args.resolution)
     resolve_renderer(args.renderer)
     if args.views < 1:
         raise PanoError(f"--views must be at least 1, got {args.views}")
-    from .show import show_env
+    from .show import describe, show_env
 
-    out = Path(args.out or f"{args.env}.png")
-    if out.suffix.lower() != ".png":
-        raise PanoError(f"--out must name a .png file, got {out}")
+    for line in describe(scene):
+        print(line)
+    out = out or Path(f"{name}.png")
     show_env(scene, out, robot, resolution=args.resolution, views=args.views, seed=args.seed,
              renderer=args.renderer)
     print(f"wrote {out}")
@@ -61,21 +88,25 @@ def cmd_build(args: argparse.Namespace) -> int:
 
     from .build import build, summary_lines
     from .config import BuildConfig, default_workers, preset_values
-    from .scenes import load_scene
     from .simulator import resolve_renderer
 
-    scene = load_scene(args.env)
-    values = preset_values(args.preset, args.env)
+    scene, name, options = _open_env(args)
+    values = preset_values(args.preset, name)
     for key in ("goals", "episodes", "resolution"):
         if getattr(args, key) is not None:
             values[key] = getattr(args, key)
+    if args.license is not None and scene.source is None:
+        raise PanoError(f"--license applies to imported files only, not to the built-in "
+                        f"{args.env!r}")
     config = BuildConfig(
-        env=args.env, scene_sha256=scene.sha256, kind=args.kind, seed=args.seed,
+        env=name, scene_sha256=scene.sha256, kind=args.kind, seed=args.seed,
         renderer=resolve_renderer(args.renderer), robot=_robot(args.robot), raw=not args.no_raw,
         out=Path(args.out) if args.out else None, repo_prefix=args.repo_prefix,
         workers=default_workers() if args.workers is None else args.workers,
         overwrite=args.overwrite,
-        command=" ".join(["pano-dataset", *map(shlex.quote, sys.argv[1:])]), **values)
+        command=" ".join(["pano-dataset", *map(shlex.quote, sys.argv[1:])]),
+        source=scene.source["path"] if scene.source else None, import_options=options,
+        license=args.license, **values)
     results = build(config, dry_run=args.dry_run)
     if not args.dry_run:
         for line in summary_lines(config, results):
@@ -121,6 +152,20 @@ def cmd_verify(args: argparse.Namespace) -> int:
     return 1 if failed else 0
 
 
+def _env_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--env", required=True, help="built-in environment name (see `envs`), or "
+                   "a mesh scan (.obj, .glb, .gltf, .ply) or ROS map (.yaml) to import")
+    p.add_argument("--name", help="dataset name of an imported file (default: its stem)")
+    g = p.add_argument_group("import options (mesh scans and ROS maps)")
+    g.add_argument("--up-axis", choices=["z", "y"], help="the mesh's up axis (default z; y for "
+                   "Habitat / Matterport GLB)")
+    g.add_argument("--scale", type=float, help="metres per mesh unit (default 1)")
+    g.add_argument("--floor", help="storey of a multi-storey mesh: N (0 = lowest, the default; "
+                   "`show` lists them) or LO:HI, the height range of its floor in metres")
+    g.add_argument("--wall-height", type=float, help="height of a ROS map's walls in metres "
+                   "(default 2.5)")
+
+
 def build_parser() -> argparse.ArgumentParser:
     from . import __version__
 
@@ -134,8 +179,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_envs)
 
     p = sub.add_parser("show", help="write a PNG of an environment: map, rooms, doors, views")
-    p.add_argument("--env", required=True, help="built-in environment name (see `envs`)")
-    p.add_argument("--out", help="PNG file to write (default: ENV.png)")
+    _env_arguments(p)
+    p.add_argument("--out", help="PNG file to write (default: NAME.png)")
     p.add_argument("--resolution", type=int, default=128, help="view size in pixels (square)")
     p.add_argument("--views", type=int, default=8, help="number of sample views")
     p.add_argument("--seed", type=int, default=0, help="seed of the sample view poses")
@@ -147,7 +192,9 @@ def build_parser() -> argparse.ArgumentParser:
                        "datasets", description="Build LeRobot datasets for one environment: "
                        "<env>-panoramas (one 8-view episode per goal) and <env>-trajectories "
                        "(expert episodes to those goals).")
-    p.add_argument("--env", required=True, help="built-in environment name (see `envs`)")
+    _env_arguments(p)
+    p.add_argument("--license", help="licence of an imported scan or map, recorded in the "
+                   "manifest beside its path and hash")
     p.add_argument("--kind", default="trajectories", choices=["trajectories", "panoramas"],
                    help="what to build (trajectories also build their panoramas)")
     p.add_argument("--preset", default="default", choices=["tiny", "default", "paper"],

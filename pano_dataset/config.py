@@ -13,6 +13,7 @@ from . import __version__
 from .errors import PanoError
 from .goals import split_counts
 from .robot import RobotConfig
+from .scenes.sources import ImportOptions
 
 FORMAT_VERSION = "1.0.0"  # SemVer of the datasets pano writes (docs/dataset-format.md)
 KINDS = ("trajectories", "panoramas")
@@ -60,6 +61,11 @@ class BuildConfig:
     workers: int = 1
     overwrite: bool = False
     command: str = ""
+    # an imported env (``--env PATH``): its file and options (the scene hash covers what they
+    # give), and the licence the user names for it
+    source: str | None = None
+    import_options: ImportOptions | None = None
+    license: str | None = None
 
     def __post_init__(self) -> None:
         validate_counts(self.goals, self.episodes, self.resolution, self.seed)
@@ -87,6 +93,10 @@ class BuildConfig:
     def config_sha256(self, kind: str) -> str:
         text = json.dumps(self.content(kind), sort_keys=True, separators=(",", ":"))
         return hashlib.sha256(text.encode()).hexdigest()
+
+    def scene_args(self) -> tuple[str, ImportOptions | None, str]:
+        """``open_env``'s arguments for this env: (built-in name or path, options, name)."""
+        return self.source or self.env, self.import_options, self.env
 
     def kinds(self) -> list[str]:
         """The kinds this build makes, in order (trajectories need their panoramas)."""

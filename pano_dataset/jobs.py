@@ -18,7 +18,6 @@ from pathlib import Path
 import numpy as np
 
 from .config import PLANNER, BuildConfig
-from .errors import PanoError
 from .expert import Trajectory, expert_trajectories
 from .features import ACTION_NAMES, FRAME_NS, frame, png_bytes, trajectory_frame
 from .goals import Goal, sample_goals
@@ -26,7 +25,7 @@ from .manifest import file_sha256
 from .navmap import NavMap
 from .pose import Pose2D
 from .rawlog import RawLogWriter
-from .scenes import load_scene
+from .scenes import open_env
 from .shards import Shard, plan_path, summary, write_record
 from .simulator import Action, Simulator, panorama_poses
 from .writer import DataFile
@@ -45,26 +44,28 @@ def goal_set(config: BuildConfig, navmap: NavMap) -> list[Goal]:
     return sample_goals(navmap, config.goals, np.random.default_rng([config.seed, _STREAM_GOALS]))
 
 
+def scene_and_map(config: BuildConfig):
+    """The config's scene and navigation map (cached per process); a robot that fits nowhere
+    is refused here."""
+    return _scene_and_map(config.scene_args(), config.robot)
+
+
 @functools.lru_cache(maxsize=2)
-def scene_and_map(env: str, robot):
-    """The env's scene and navigation map for this robot (cached per process); a robot that
-    fits nowhere is refused here."""
-    scene = load_scene(env)
+def _scene_and_map(args: tuple, robot):
+    scene = open_env(*args)
     navmap = NavMap.from_scene(scene, robot)
-    if navmap.free_area < 1.0:
-        raise PanoError(f"a robot of {robot.base_diameter} m diameter fits in only "
-                        f"{navmap.free_area:.2f} m² of {env}: nothing to navigate")
+    navmap.require_room(scene.source["path"] if scene.source else args[0], robot)
     return scene, navmap
 
 
 def world(config: BuildConfig) -> tuple:
     """(scene, navmap, simulator, goals) of this config in this process, built once."""
-    key = (config.env, config.scene_sha256, config.robot, config.resolution, config.renderer,
-           config.seed, config.goals)
+    key = (config.scene_args(), config.scene_sha256, config.robot, config.resolution,
+           config.renderer, config.seed, config.goals)
     if _world.get("key") != key:
         if "sim" in _world:
             _world["sim"].close()
-        scene, navmap = scene_and_map(config.env, config.robot)
+        scene, navmap = scene_and_map(config)
         sim = Simulator(scene, config.robot, resolution=config.resolution,
                         renderer=config.renderer)
         _world.update(key=key, scene=scene, navmap=navmap, sim=sim,
@@ -150,7 +151,7 @@ def raw_metadata(config: BuildConfig) -> dict[str, dict[str, str]]:
 def open_raw_log(config: BuildConfig, path: Path, rename_on_close: bool = True
                  ) -> RawLogWriter:
     """A raw log with this build's metadata and, once, its map (no simulator needed)."""
-    _, navmap = scene_and_map(config.env, config.robot)
+    _, navmap = scene_and_map(config)
     log = RawLogWriter(path, raw_metadata(config), config.resolution, config.robot.fov_deg,
                        config.robot.camera_height, rename_on_close)
     log.write_map(0, navmap.blocked, navmap.origin, navmap.resolution)

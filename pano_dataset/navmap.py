@@ -15,9 +15,10 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy import ndimage
 
+from .errors import PanoError
 from .pose import Pose2D
 from .robot import RobotConfig
-from .scenes.spec import Scene
+from .scenes import SceneLike
 
 RESOLUTION = 0.01  # m per cell
 MARGIN = 0.02  # extra clearance (m) on top of the robot radius for a free cell
@@ -59,27 +60,19 @@ class NavMap:
                    robot.radius, margin)
 
     @classmethod
-    def from_scene(cls, scene: Scene, robot: RobotConfig | None = None,
+    def from_scene(cls, scene: SceneLike, robot: RobotConfig | None = None,
                    resolution: float = RESOLUTION, margin: float = MARGIN) -> NavMap:
-        """Rasterize a box scene: floors give support, boxes in the robot's band block."""
+        """Rasterize a scene (built-in, ROS map or mesh): where it gives floor support and
+        nothing is in the robot's height band."""
         robot = robot or RobotConfig()
-        x0, y0, x1, y1 = scene.bounds
-        pad = 0.5
-        origin = (x0 - pad, y0 - pad)
-        w = int(math.ceil((x1 - x0 + 2 * pad) / resolution))
-        h = int(math.ceil((y1 - y0 + 2 * pad) / resolution))
-        floor = np.zeros((h, w), bool)
-        blocked = np.zeros((h, w), bool)
-        for b in scene.boxes:
-            if b.kind == "floor":
-                target = floor
-            elif b.lo[2] < robot.height and b.hi[2] > robot.ground_clearance:
-                target = blocked
-            else:
-                continue
-            i0, i1, j0, j1 = _cells_overlapping(b.lo, b.hi, origin, resolution, (h, w))
-            target[i0:i1, j0:j1] = True
-        return cls.from_blocked(blocked | ~floor, origin, robot, resolution, margin)
+        occ = scene.occupancy(robot.ground_clearance, robot.height, resolution)
+        return cls.from_blocked(occ.solid, occ.origin, robot, resolution, margin)
+
+    def require_room(self, where: str, robot: RobotConfig, least: float = 1.0) -> None:
+        """Refuse a map where the robot fits in less than ``least`` m² (``where``: the env)."""
+        if self.free_area < least:
+            raise PanoError(f"{where}: a robot of {robot.base_diameter} m diameter fits in only "
+                            f"{self.free_area:.2f} m² of it: nothing to navigate")
 
     # ------------------------------------------------------------------ coordinates
     @property
@@ -196,12 +189,3 @@ class NavMap:
         path = self.shortest_path(a, b)
         return float(np.linalg.norm(np.diff(path, axis=0), axis=1).sum())
 
-
-def _cells_overlapping(lo, hi, origin, res, shape) -> tuple[int, int, int, int]:
-    """Index ranges of the cells a box footprint overlaps (touching an edge does not count)."""
-    j0 = math.floor((lo[0] - origin[0]) / res + 1e-6)
-    j1 = math.ceil((hi[0] - origin[0]) / res - 1e-6)
-    i0 = math.floor((lo[1] - origin[1]) / res + 1e-6)
-    i1 = math.ceil((hi[1] - origin[1]) / res - 1e-6)
-    h, w = shape
-    return max(i0, 0), min(i1, h), max(j0, 0), min(j1, w)

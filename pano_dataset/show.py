@@ -1,5 +1,6 @@
 """Pictures of an environment: the top-down navigation map with rooms and doors, and a grid
-of sample RGB and depth views taken at marked poses."""
+of sample RGB and depth views taken at marked poses; for an imported one, what was found in
+the file (its floors), so that an import can be checked before building."""
 
 from __future__ import annotations
 
@@ -11,8 +12,19 @@ import numpy as np
 from .navmap import NavMap
 from .pose import Pose2D
 from .robot import RobotConfig
-from .scenes.spec import Scene
+from .scenes import SceneLike
 from .simulator import Simulator
+
+
+def describe(scene: SceneLike) -> list[str]:
+    """Lines about the scene: its caption, source and hash, and a mesh's floors."""
+    lines = [scene.caption, f"scene sha256 {scene.sha256}"]
+    if scene.source is not None:
+        lines.append(f"source {scene.source['path']} (sha256 {scene.source['sha256'][:16]})")
+    for k, floor in enumerate(getattr(scene, "floors", [])):
+        mark = "  <- chosen" if floor == scene.floor else ""
+        lines.append(f"floor {k}: z = {floor.z:.2f} m, {floor.area:.1f} m² level{mark}")
+    return lines
 
 
 def map_image(navmap: NavMap) -> np.ndarray:
@@ -24,7 +36,7 @@ def map_image(navmap: NavMap) -> np.ndarray:
     return img[::-1]
 
 
-def show_env(scene: Scene, out: Path, robot: RobotConfig | None = None, resolution: int = 128,
+def show_env(scene: SceneLike, out: Path, robot: RobotConfig | None = None, resolution: int = 128,
              views: int = 8, seed: int = 0, renderer: str = "auto") -> Path:
     """Write ``out`` (PNG): the map with rooms, doors and view poses, and the views' RGBD."""
     import matplotlib
@@ -34,6 +46,7 @@ def show_env(scene: Scene, out: Path, robot: RobotConfig | None = None, resoluti
 
     robot = robot or RobotConfig()
     navmap = NavMap.from_scene(scene, robot)
+    navmap.require_room(scene.source["path"] if scene.source else scene.name, robot)
     rng = np.random.default_rng(seed)
     poses = _spread_poses(navmap, rng, views)
     with Simulator(scene, robot, resolution=resolution, renderer=renderer) as sim:
@@ -66,8 +79,7 @@ def show_env(scene: Scene, out: Path, robot: RobotConfig | None = None, resoluti
                     xytext=(p.x, p.y),
                     arrowprops={"arrowstyle": "->", "color": "tab:red", "lw": 1.5})
         ax.text(p.x, p.y, str(k), color="tab:red", fontsize=8, ha="right", va="top")
-    ax.set_title(f"{scene.name}: {scene.floor_area:.0f} m², {scene.room_count} rooms, "
-                 f"{len(scene.doors)} doors (orange: narrow < 1 m)", fontsize=9)
+    ax.set_title(scene.caption, fontsize=9, wrap=True)
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
     for k, f in enumerate(frames):

@@ -1,8 +1,9 @@
 """The pybullet simulator: a robot that moves in discrete actions and renders RGBD views.
 
-pybullet runs headless (DIRECT). The static scene is one textured mesh body for rendering; its
-boxes are pybullet collision shapes, and the robot is a cylinder shape, not a body (it would be
-drawn in its own camera): collisions are ``getClosestPoints`` queries between the shapes.
+pybullet runs headless (DIRECT). A box scene is one textured mesh body for rendering, an
+imported mesh scan a body per material and chunk; collisions are checked by
+``collision.py`` (pybullet shapes for boxes, the 1 cm grid for scans), never with a robot
+body (it would be drawn in its own camera).
 """
 
 from __future__ import annotations
@@ -16,15 +17,17 @@ from enum import IntEnum
 
 import numpy as np
 
+from .collision import COLLISION_KINDS, BoxCollider, GridCollider
 from .errors import PanoError
 from .pose import Pose2D
 from .robot import RobotConfig
+from .scenes import SceneLike
 from .scenes.mesh import export_obj
 from .scenes.spec import Scene
 
 RENDERERS = ("auto", "tiny", "egl")
 NEAR, FAR = 0.02, 100.0  # clip planes (m); depth outside the robot's range reads 0
-COLLISION_KINDS = ("wall", "lintel", "furniture", "picture")
+GRID_RESOLUTION = 0.01  # m: the collision grid of mesh scans (the navigation map's)
 COLLISION_SUBSTEP = 0.05  # forward moves are checked every 5 cm
 
 
@@ -87,7 +90,7 @@ class Simulator:
         frame = sim.render()                # frame.rgb, frame.depth (mm)
     """
 
-    def __init__(self, scene: Scene, robot: RobotConfig | None = None, resolution: int = 128,
+    def __init__(self, scene: SceneLike, robot: RobotConfig | None = None, resolution: int = 128,
                  renderer: str = "auto") -> None:
         import pybullet
         from pybullet_utils.bullet_client import BulletClient
@@ -109,20 +112,17 @@ class Simulator:
                              else pybullet.ER_TINY_RENDERER)
         self._no_seg = pybullet.ER_NO_SEGMENTATION_MASK
 
-        obj = export_obj(scene)
-        visual = p.createVisualShape(pybullet.GEOM_MESH, fileName=str(obj))
-        p.createMultiBody(0, -1, visual)
-        # collision geometry: one pybullet box shape per scene box, queried against the robot's
-        # cylinder shape directly (bodies would be drawn by TinyRenderer, and a compound shape
-        # holds at most 16 children); a numpy bounding-box test picks the candidates
-        self._boxes = scene.boxes_array(COLLISION_KINDS)
-        self._box_shapes = [
-            (p.createCollisionShape(pybullet.GEOM_BOX, halfExtents=((b[3:] - b[:3]) / 2).tolist()),
-             ((b[3:] + b[:3]) / 2).tolist()) for b in self._boxes]
         r = self.robot
-        self._robot_shape = p.createCollisionShape(
-            pybullet.GEOM_CYLINDER, radius=r.radius, height=r.height - r.ground_clearance)
-        self._robot_z = r.ground_clearance + (r.height - r.ground_clearance) / 2
+        if isinstance(scene, Scene):
+            objs, offset = [export_obj(scene)], (0.0, 0.0, 0.0)
+            self._collider = BoxCollider(p, scene.boxes_array(COLLISION_KINDS), r)
+        else:
+            objs, offset = scene.obj_files, scene.visual_offset
+            self._collider = GridCollider(
+                scene.occupancy(r.ground_clearance, r.height, GRID_RESOLUTION), r)
+        for obj in objs:
+            visual = p.createVisualShape(pybullet.GEOM_MESH, fileName=str(obj))
+            p.createMultiBody(0, -1, visual, basePosition=offset)
         self._proj = p.computeProjectionMatrixFOV(r.fov_deg, 1.0, NEAR, FAR)
         self.pose = Pose2D(0.0, 0.0, 0.0)
 
@@ -147,19 +147,7 @@ class Simulator:
     # ------------------------------------------------------------------ motion
     def collides(self, pose: Pose2D) -> bool:
         """True when the robot's cylinder at ``pose`` touches the scene."""
-        r = self.robot.radius
-        b = self._boxes
-        near = np.flatnonzero((b[:, 0] - r <= pose.x) & (pose.x <= b[:, 3] + r)
-                              & (b[:, 1] - r <= pose.y) & (pose.y <= b[:, 4] + r))
-        pos = [pose.x, pose.y, self._robot_z]
-        for k in near:
-            shape, centre = self._box_shapes[k]
-            if self._p.getClosestPoints(bodyA=-1, bodyB=-1, distance=0.0,
-                                        collisionShapeA=shape, collisionShapePositionA=centre,
-                                        collisionShapeB=self._robot_shape,
-                                        collisionShapePositionB=pos):
-                return True
-        return False
+        return self._collider.collides(pose.x, pose.y)
 
     def reset(self, pose: Pose2D) -> None:
         """Place the robot; a pose that touches the scene is refused."""

@@ -12,7 +12,6 @@ import os
 import tempfile
 from pathlib import Path
 
-import cv2
 import numpy as np
 
 from ..paths import cache_dir
@@ -74,7 +73,8 @@ def scene_mesh(scene: Scene, rects: np.ndarray) -> tuple[np.ndarray, ...]:
             np.array(normals, np.int64), np.array(tris, np.int64).reshape(-1, 3))
 
 
-def _atomic_write(path: Path, write) -> None:
+def atomic_write(path: Path, write) -> None:
+    """Write ``path`` through ``write(tmp_name)`` and a rename, so it is whole or absent."""
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name + ".", suffix=".partial")
     os.close(fd)
     try:
@@ -83,6 +83,15 @@ def _atomic_write(path: Path, write) -> None:
     finally:
         if os.path.exists(tmp):
             os.unlink(tmp)
+
+
+def write_png(path: Path, rgb: np.ndarray) -> None:
+    """An RGB uint8 image as PNG, atomically."""
+    import cv2
+
+    ok, buf = cv2.imencode(".png", np.ascontiguousarray(rgb[..., ::-1]))
+    assert ok
+    atomic_write(path, lambda tmp: Path(tmp).write_bytes(buf.tobytes()))
 
 
 def export_obj(scene: Scene, folder: Path | None = None) -> Path:
@@ -97,13 +106,8 @@ def export_obj(scene: Scene, folder: Path | None = None) -> Path:
     atlas, rects = build_atlas(scene.materials)
     verts, uvs, normal_idx, tris = scene_mesh(scene, rects)
 
-    def write_png(tmp: str) -> None:
-        ok, buf = cv2.imencode(".png", atlas[..., ::-1])
-        assert ok
-        Path(tmp).write_bytes(buf.tobytes())
-
-    _atomic_write(folder / "atlas.png", write_png)
-    _atomic_write(folder / "scene.mtl", lambda tmp: Path(tmp).write_text(
+    write_png(folder / "atlas.png", atlas)
+    atomic_write(folder / "scene.mtl", lambda tmp: Path(tmp).write_text(
         "newmtl atlas\nKa 1 1 1\nKd 1 1 1\nKs 0 0 0\nmap_Kd atlas.png\n"))
 
     def write_obj(tmp: str) -> None:
@@ -123,5 +127,5 @@ def export_obj(scene: Scene, folder: Path | None = None) -> Path:
                 f"f {a + 1}/{a + 1}/{n1[a]} {b + 1}/{b + 1}/{n1[b]} {c + 1}/{c + 1}/{n1[c]}\n"
                 for a, b, c in tris))
 
-    _atomic_write(obj, write_obj)
+    atomic_write(obj, write_obj)
     return obj

@@ -1,0 +1,421 @@
+"""Mesh scans (OBJ, GLB/glTF, PLY) as scenes: converted once into OBJ bodies TinyRenderer
+draws as the scan looks, their floors detected, rasterized for the navigation map.
+
+TinyRenderer ignores vertex colours, uses only a mesh's first material's texture and loads
+OBJ files only; pybullet fails on meshes above 131,072 vertices. So every material becomes
+its own body with its own texture, vertex and face colours are baked into a texture (one
+texel per triangle), every body holds at most ``MAX_FACES`` triangles, and the bodies are
+written as OBJ + MTL + PNG into a cache folder beside the scan, keyed by the hash of its
+files and the import options (files written atomically, ``meta.json`` last).
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import math
+import warnings
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import PanoError
+from .mesh import atomic_write, write_png
+from .sources import ImportOptions, cache_folder, check_file, digest, sources_sha256
+from .spec import LOCAL, Occupancy, Rect
+
+IMPORT_VERSION = "pano-mesh-1"
+MAX_FACES = 40_000  # per body: 3 vertices per triangle stays below pybullet's 131,072
+UP_FACING = 0.87  # normal z of a surface the robot can stand on (within 30 degrees of level)
+FLOOR_TOL = 0.05  # m: support surfaces this far above or below the floor level still carry it
+MIN_FLOOR_AREA = 1.0  # m² of level surface that makes a floor
+MIN_STOREY = 1.8  # m: levels closer than this to a larger one are furniture, not floors
+BIN = 0.02  # m: height histogram bin of the floor detection
+PAD = 0.5  # m of map around the floor
+
+
+@dataclass(frozen=True)
+class Floor:
+    """A storey: the height of its floor surface and its level area."""
+
+    z: float
+    area: float
+
+
+@dataclass
+class MeshScene:
+    """An imported mesh scan on one of its floors (the floor is moved to z = 0)."""
+
+    name: str
+    source: dict  # path, format, sha256 of the files, options
+    floors: list[Floor]
+    floor: Floor
+    triangles: np.ndarray  # (F, 3, 3) float32: the scan with up axis and scale applied
+    obj_files: list[Path]
+    bounds: Rect = (0.0, 0.0, 0.0, 0.0)
+    rooms: list = field(default_factory=list)
+    doors: list = field(default_factory=list)
+    _occupancy: dict = field(default_factory=dict, repr=False)
+
+    def __post_init__(self) -> None:
+        support = self.triangles[_support_mask(self._shifted())]
+        if not len(support):
+            raise PanoError(f"{self.source['path']}: no level floor surface at z = "
+                            f"{self.floor.z:.2f} m")
+        lo, hi = support[..., :2].min((0, 1)), support[..., :2].max((0, 1))
+        self.bounds = (float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1]))
+
+    def _shifted(self) -> np.ndarray:
+        t = self.triangles.astype(np.float64)
+        t[..., 2] -= self.floor.z
+        return t
+
+    @property
+    def visual_offset(self) -> tuple[float, float, float]:
+        """Where the bodies go so that the chosen floor is at z = 0."""
+        return (0.0, 0.0, -self.floor.z)
+
+    @property
+    def sha256(self) -> str:
+        """Covers the source files, the up axis, the scale and the floor (not the name)."""
+        return digest({"generator": IMPORT_VERSION, "sources": self.source["sha256"],
+                       "up_axis": self.source["options"]["up_axis"],
+                       "scale": self.source["options"]["scale"],
+                       "floor_z": round(self.floor.z, 4)})
+
+    @property
+    def floor_area(self) -> float:
+        return self.floor.area
+
+    @property
+    def caption(self) -> str:
+        k = self.floors.index(self.floor) if self.floor in self.floors else "range"
+        return (f"{self.name}: {len(self.triangles):,} triangles, floor {k} of "
+                f"{len(self.floors)} at z = {self.floor.z:.2f} m ({self.floor.area:.0f} m² level)")
+
+    def to_dict(self) -> dict:
+        source = {k: v for k, v in self.source.items() if k not in LOCAL}
+        return {"name": self.name, "generator": IMPORT_VERSION, "source": source,
+                "floors": [[round(f.z, 4), round(f.area, 3)] for f in self.floors],
+                "floor": [round(self.floor.z, 4), round(self.floor.area, 3)],
+                "triangles": len(self.triangles), "bodies": len(self.obj_files),
+                "bounds": [round(v, 4) for v in self.bounds]}
+
+    def occupancy(self, z_lo: float, z_hi: float, resolution: float) -> Occupancy:
+        """Support: level surfaces within ``FLOOR_TOL`` of the floor (small holes closed);
+        blocked: every other triangle's part inside the band ``z_lo < z < z_hi`` (computed
+        once per band: the navigation map and the simulator's collisions share it)."""
+        key = (z_lo, z_hi, resolution)
+        if key not in self._occupancy:
+            self._occupancy[key] = self._rasterize_band(z_lo, z_hi, resolution)
+        return self._occupancy[key]
+
+    def _rasterize_band(self, z_lo: float, z_hi: float, resolution: float) -> Occupancy:
+        from scipy import ndimage
+
+        t = self._shifted()
+        support = _support_mask(t)
+        x0, y0, x1, y1 = self.bounds
+        origin = (x0 - PAD, y0 - PAD)
+        shape = (int(math.ceil((y1 - y0 + 2 * PAD) / resolution)),
+                 int(math.ceil((x1 - x0 + 2 * PAD) / resolution)))
+        floor = _rasterize(list(t[support]), origin, resolution, shape)
+        floor |= ndimage.binary_closing(floor, np.ones((3, 3), bool), iterations=2)
+        zmin, zmax = t[..., 2].min(1), t[..., 2].max(1)
+        band = ~support & (zmin < z_hi) & (zmax > z_lo)
+        inside = band & (zmin >= z_lo) & (zmax <= z_hi)
+        polygons = list(t[inside]) + [_clip(tri, z_lo, z_hi) for tri in t[band & ~inside]]
+        blocked = _rasterize([p for p in polygons if len(p)], origin, resolution, shape)
+        return Occupancy(origin, resolution, floor, blocked)
+
+
+def _normals(t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Unit normals and areas of triangles (F, 3, 3)."""
+    n = np.cross(t[:, 1] - t[:, 0], t[:, 2] - t[:, 0])
+    length = np.linalg.norm(n, axis=1)
+    return n / np.maximum(length, 1e-12)[:, None], length / 2
+
+
+def _support_mask(t: np.ndarray) -> np.ndarray:
+    """Level, upward-facing triangles at the floor (z = 0 in ``t``)."""
+    n, _ = _normals(t)
+    return (n[:, 2] > UP_FACING) & (np.abs(t[..., 2]).max(1) <= FLOOR_TOL)
+
+
+def _clip(tri: np.ndarray, z_lo: float, z_hi: float) -> np.ndarray:
+    """The part of a triangle between two heights, as a polygon (Sutherland-Hodgman)."""
+    poly = list(tri)
+    for z, keep_above in ((z_lo, True), (z_hi, False)):
+        out = []
+        for a, b in zip(poly, poly[1:] + poly[:1], strict=True):
+            a_in, b_in = (a[2] >= z) == keep_above, (b[2] >= z) == keep_above
+            if a_in:
+                out.append(a)
+            if a_in != b_in:
+                out.append(a + (b - a) * ((z - a[2]) / (b[2] - a[2])))
+        poly = out
+        if not poly:
+            break
+    return np.array(poly).reshape(-1, 3)
+
+
+def _rasterize(polygons: list[np.ndarray], origin, resolution: float,
+               shape: tuple[int, int]) -> np.ndarray:
+    """Cells covered by the polygons' footprints (edges included, so walls seen edge-on
+    still mark their line)."""
+    import cv2
+
+    grid = np.zeros(shape, np.uint8)
+    scale = 16 / resolution  # cv2 fixed point with 4 fractional bits; pixel centres at .5
+    o = np.array([origin[0] + resolution / 2, origin[1] + resolution / 2])
+    for p in polygons:
+        pts = np.rint((p[:, :2] - o) * scale).astype(np.int32)
+        cv2.fillConvexPoly(grid, pts, 1, lineType=cv2.LINE_8, shift=4)
+    return grid.astype(bool)
+
+
+def detect_floors(triangles: np.ndarray) -> list[Floor]:
+    """Storeys from the area of upward-facing triangles by height: the largest levels of at
+    least ``MIN_FLOOR_AREA``, each ``MIN_STOREY`` from a larger one, lowest first."""
+    t = triangles.astype(np.float64)
+    n, area = _normals(t)
+    up = n[:, 2] > UP_FACING
+    if not up.any():
+        return []
+    z, a = t[up][..., 2].mean(1), area[up]
+    lo = math.floor(z.min() / BIN)
+    bins = np.bincount(np.floor(z / BIN).astype(np.int64) - lo, weights=a)
+    window = np.convolve(bins, np.ones(5), mode="same")  # +-2 bins: +-4 cm
+    chosen: list[int] = []
+    for k in np.argsort(-window, kind="stable"):
+        if window[k] < MIN_FLOOR_AREA:
+            break
+        if all(abs(int(k) - c) * BIN >= MIN_STOREY for c in chosen):
+            chosen.append(int(k))
+    floors = []
+    for k in sorted(chosen):
+        centre = (k + lo + 0.5) * BIN
+        near = np.abs(z - centre) <= FLOOR_TOL
+        floors.append(Floor(float(np.average(z[near], weights=a[near])), float(a[near].sum())))
+    return floors
+
+
+def floor_in_range(triangles: np.ndarray, lo: float, hi: float) -> Floor | None:
+    """The level with the most upward-facing area between heights ``lo`` and ``hi``."""
+    t = triangles.astype(np.float64)
+    n, area = _normals(t)
+    z = t[..., 2].mean(1)
+    sel = (n[:, 2] > UP_FACING) & (z >= lo) & (z <= hi)
+    if area[sel].sum() < MIN_FLOOR_AREA:
+        return None
+    z, a = z[sel], area[sel]
+    bins = np.bincount(np.floor((z - lo) / BIN).astype(np.int64), weights=a)
+    centre = lo + (int(np.argmax(np.convolve(bins, np.ones(5), mode="same"))) + 0.5) * BIN
+    near = np.abs(z - centre) <= FLOOR_TOL
+    return Floor(float(np.average(z[near], weights=a[near])), float(a[near].sum()))
+
+
+# ---------------------------------------------------------------------------- loading
+def source_files(path: Path) -> list[Path]:
+    """The scan and the files it refers to (an OBJ's MTL libraries and their textures, a
+    glTF's buffers and images) that exist."""
+    files = [path]
+    suffix = path.suffix.lower()
+    if suffix == ".obj":
+        for line in _lines(path):
+            if line.startswith("mtllib "):
+                mtl = path.parent / line.split(None, 1)[1].strip()
+                if mtl.is_file():
+                    files.append(mtl)
+                    files += [mtl.parent / ln.split()[-1] for ln in _lines(mtl)
+                              if ln.startswith("map_") and len(ln.split()) > 1]
+    elif suffix == ".gltf":
+        try:
+            doc = json.loads(path.read_text())
+        except (OSError, ValueError):
+            doc = {}
+        files += [path.parent / item["uri"] for key in ("buffers", "images")
+                  for item in doc.get(key, []) if "uri" in item
+                  and not item["uri"].startswith("data:")]
+    return list(dict.fromkeys(f for f in files if f.is_file()))
+
+
+def _lines(path: Path) -> list[str]:
+    try:
+        with open(path, errors="replace") as f:
+            return [ln.strip() for ln in f]
+    except OSError:
+        return []
+
+
+def load_mesh(path: Path, options: ImportOptions, name: str) -> MeshScene:
+    """The scan at ``path`` on the floor the options pick, converted (or found in the cache)."""
+    path = Path(path).absolute()
+    check_file(path)
+    files = source_files(path)
+    sha, each = sources_sha256(files, path.parent)
+    key = digest({"generator": IMPORT_VERSION, "sources": sha, "up_axis": options.up_axis,
+                  "scale": options.scale})
+    folder = cache_folder(path, key)
+    meta_path = folder / "meta.json"
+    if meta_path.is_file():
+        meta = json.loads(meta_path.read_text())
+        triangles = np.load(folder / "triangles.npy")
+    else:
+        triangles, meta = _convert(path, options, folder)
+    floors = [Floor(*f) for f in meta["floors"]]
+    floor = _choose_floor(path, triangles, floors, options)
+    source = {"path": str(path), "format": path.suffix.lower().lstrip("."), "sha256": sha,
+              "files": each, "options": options.to_dict(), "cache": str(folder)}
+    return MeshScene(name, source, floors, floor, triangles,
+                     [folder / f for f in meta["bodies"]])
+
+
+def _choose_floor(path: Path, triangles: np.ndarray, floors: list[Floor],
+                  options: ImportOptions) -> Floor:
+    listing = ", ".join(f"{k}: z = {f.z:.2f} m ({f.area:.0f} m²)" for k, f in enumerate(floors))
+    if options.floor_range is not None:
+        lo, hi = options.floor_range
+        floor = floor_in_range(triangles, lo, hi)
+        if floor is None:
+            raise PanoError(f"{path}: no floor between z = {lo} and {hi} m (floors found: "
+                            f"{listing or 'none'})")
+        return floor
+    if not floors:
+        raise PanoError(f"{path}: no floor found (no level upward-facing surface of "
+                        f"{MIN_FLOOR_AREA:.0f} m² or more); with another up axis? "
+                        "(--up-axis y for Habitat/Matterport GLB)")
+    k = options.floor or 0
+    if k >= len(floors):
+        raise PanoError(f"{path}: no floor {k}; floors found: {listing}")
+    return floors[k]
+
+
+def _read(path: Path) -> list:
+    """The scan's triangle meshes with their transforms applied (trimesh)."""
+    import trimesh
+
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            loaded = trimesh.load(str(path), force="scene", process=False)
+            meshes = [g for g in loaded.dump() if isinstance(g, trimesh.Trimesh)]
+    except Exception as exc:  # trimesh raises many kinds on a bad file
+        detail = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise PanoError(f"{path}: cannot read this mesh ({detail})") from None
+    meshes = [m for m in meshes if len(m.faces)]
+    if not meshes:
+        raise PanoError(f"{path}: the mesh has no triangles")
+    return meshes
+
+
+def _transform(vertices: np.ndarray, options: ImportOptions) -> np.ndarray:
+    v = np.asarray(vertices, np.float64)
+    if options.up_axis == "y":  # y up (glTF, Habitat): (x, y, z) -> (x, -z, y)
+        v = np.stack([v[:, 0], -v[:, 2], v[:, 1]], axis=1)
+    return v * options.scale
+
+
+def _texture(mesh) -> tuple[np.ndarray, np.ndarray] | None:
+    """(RGB image, UV per vertex) of a textured mesh, else None."""
+    from trimesh.visual import TextureVisuals
+
+    visual = mesh.visual
+    if not isinstance(visual, TextureVisuals) or visual.uv is None:
+        return None
+    material = visual.material
+    image = getattr(material, "image", None) or getattr(material, "baseColorTexture", None)
+    if image is None or len(visual.uv) != len(mesh.vertices):
+        return None
+    return np.asarray(image.convert("RGB")), np.asarray(visual.uv, np.float64)
+
+
+def _face_colours(mesh) -> np.ndarray:
+    """RGB per triangle: face or vertex colours (averaged), or the material's colour."""
+    from trimesh.visual import TextureVisuals
+
+    visual = mesh.visual
+    if isinstance(visual, TextureVisuals):
+        visual = visual.to_color()
+    return np.asarray(visual.face_colors, np.uint8)[:, :3]
+
+
+def _convert(path: Path, options: ImportOptions, folder: Path) -> tuple[np.ndarray, dict]:
+    """Write the bodies, the triangles and ``meta.json`` (last) into ``folder``."""
+    meshes = _read(path)
+    folder.mkdir(parents=True, exist_ok=True)
+    triangles, bodies = [], []
+    baked_tris, baked_colours = [], []
+    for mesh in meshes:
+        v = _transform(mesh.vertices, options)
+        faces = np.asarray(mesh.faces, np.int64)
+        tris = v[faces]
+        triangles.append(tris.astype(np.float32))
+        textured = _texture(mesh)
+        if textured is None:
+            baked_tris.append(tris)
+            baked_colours.append(_face_colours(mesh))
+            continue
+        image, uv = textured
+        png = f"texture-{len(bodies):04d}.png"
+        write_png(folder / png, image)
+        for k in range(0, len(faces), MAX_FACES):
+            sl = slice(k, k + MAX_FACES)
+            bodies.append(_write_body(folder, len(bodies), tris[sl], uv[faces[sl]], png))
+    if baked_tris:
+        tris, colours = np.concatenate(baked_tris), np.concatenate(baked_colours)
+        for k in range(0, len(tris), MAX_FACES):
+            image, uvs = _bake(colours[k:k + MAX_FACES])
+            png = f"baked-{len(bodies):04d}.png"
+            write_png(folder / png, image)
+            bodies.append(_write_body(folder, len(bodies), tris[k:k + MAX_FACES], uvs, png))
+    triangles = np.concatenate(triangles)
+    if not np.isfinite(triangles).all():
+        raise PanoError(f"{path}: the mesh has non-finite vertices")
+    meta = {"generator": IMPORT_VERSION, "bodies": bodies,
+            "floors": [[f.z, f.area] for f in detect_floors(triangles)]}
+
+    def save(tmp: str) -> None:
+        with open(tmp, "wb") as f:
+            np.save(f, triangles)
+
+    atomic_write(folder / "triangles.npy", save)
+    atomic_write(folder / "meta.json", lambda tmp: Path(tmp).write_text(json.dumps(meta)))
+    return triangles, meta
+
+
+def _bake(colours: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """A texture with one texel per triangle's colour and each triangle's UVs (F, 3, 2) at
+    the centre of its texel, so the triangle renders in exactly that colour."""
+    n = len(colours)
+    side = 4
+    while side * side < n:
+        side *= 2
+    image = np.zeros((side, side, 3), np.uint8)
+    rows, cols = np.divmod(np.arange(n), side)
+    image[rows, cols] = colours
+    uv = np.stack([(cols + 0.5) / side, 1.0 - (rows + 0.5) / side], axis=1)  # row 0 is v = 1
+    return image, np.repeat(uv[:, None, :], 3, axis=1)
+
+
+def _write_body(folder: Path, k: int, tris: np.ndarray, uvs: np.ndarray, png: str) -> str:
+    """One body: ``body-K.obj`` + ``.mtl`` with one textured material; flat normals."""
+    name = f"body-{k:04d}"
+    normals, _ = _normals(tris)
+    n = len(tris)
+    buf = io.StringIO()
+    buf.write(f"# pano {IMPORT_VERSION}\nmtllib {name}.mtl\no {name}\n")
+    np.savetxt(buf, tris.reshape(-1, 3), fmt="v %.5f %.5f %.5f")
+    np.savetxt(buf, uvs.reshape(-1, 2), fmt="vt %.6f %.6f")
+    np.savetxt(buf, normals, fmt="vn %.4f %.4f %.4f")
+    buf.write("usemtl m\n")
+    idx = np.arange(3 * n).reshape(n, 3) + 1
+    nidx = np.arange(n) + 1
+    cols = np.stack([idx[:, 0], idx[:, 0], nidx, idx[:, 1], idx[:, 1], nidx,
+                     idx[:, 2], idx[:, 2], nidx], axis=1)
+    np.savetxt(buf, cols, fmt="f %d/%d/%d %d/%d/%d %d/%d/%d")
+    atomic_write(folder / f"{name}.mtl", lambda tmp: Path(tmp).write_text(
+        f"newmtl m\nKa 1 1 1\nKd 1 1 1\nKs 0 0 0\nmap_Kd {png}\n"))
+    atomic_write(folder / f"{name}.obj", lambda tmp: Path(tmp).write_text(buf.getvalue()))
+    return f"{name}.obj"

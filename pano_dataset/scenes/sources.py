@@ -1,0 +1,127 @@
+"""What imported environments share: their options, source files and hashes, dataset names
+and the conversion cache beside the source file."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import re
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+from ..errors import PanoError
+from ..paths import cache_dir
+
+MESH_SUFFIXES = (".obj", ".glb", ".gltf", ".ply")
+MAP_SUFFIXES = (".yaml", ".yml")
+UP_AXES = ("z", "y")
+_NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,95}$")
+
+
+@dataclass(frozen=True)
+class ImportOptions:
+    """How a file becomes a scene. ``floor``: a storey index (0 = lowest) of a mesh, or None;
+    ``floor_range``: (lo, hi) metres within which the floor surface lies, instead;
+    ``wall_height``: metres of the walls a ROS map is extruded into."""
+
+    up_axis: str = "z"
+    scale: float = 1.0
+    floor: int | None = None
+    floor_range: tuple[float, float] | None = None
+    wall_height: float = 2.5
+
+    def __post_init__(self) -> None:
+        if self.up_axis not in UP_AXES:
+            raise PanoError(f"--up-axis must be one of {', '.join(UP_AXES)}, "
+                            f"got {self.up_axis!r}")
+        for name in ("scale", "wall_height"):
+            value = getattr(self, name)
+            if not isinstance(value, (int, float)) or not 0 < value < 1e4:
+                raise PanoError(f"--{name.replace('_', '-')} must be a positive number, "
+                                f"got {value!r}")
+        if self.floor is not None and self.floor < 0:
+            raise PanoError(f"--floor must be a storey index >= 0 or LO:HI, got {self.floor}")
+        if self.floor_range is not None and not self.floor_range[0] < self.floor_range[1]:
+            raise PanoError(f"--floor LO:HI needs LO < HI, got {self.floor_range}")
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+def parse_floor(text: str | None) -> tuple[int | None, tuple[float, float] | None]:
+    """``--floor``: ``N`` (storey index) or ``LO:HI`` (height range of the floor, metres)."""
+    if text is None:
+        return None, None
+    try:
+        if ":" in text:
+            lo, hi = (float(v) for v in text.split(":"))
+            return None, (lo, hi)
+        return int(text), None
+    except ValueError:
+        raise PanoError(f"--floor must be a storey index (0 = lowest) or a height range LO:HI "
+                        f"in metres, got {text!r}") from None
+
+
+def is_path(env: str) -> bool:
+    """True when ``--env`` names a file to import rather than a built-in environment."""
+    return Path(env).suffix.lower() in MESH_SUFFIXES + MAP_SUFFIXES or os.sep in env
+
+
+def dataset_name(path: Path) -> str:
+    """The file's sanitized stem (``TEEsavR23oF.basis.glb`` -> ``TEEsavR23oF``)."""
+    stem = path.name[:-len(path.suffix)] if path.suffix else path.name
+    stem = re.sub(r"\.basis$", "", stem)
+    name = re.sub(r"[^A-Za-z0-9_.-]+", "-", stem).strip("-._")[:96]
+    return name or "scene"
+
+
+def check_name(name: str) -> str:
+    if not _NAME.match(name):
+        raise PanoError(f"invalid --name {name!r}: use letters, digits, '-', '_' or '.', "
+                        "starting with a letter or digit")
+    return name
+
+
+def file_sha256(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def sources_sha256(files: list[Path], base: Path) -> tuple[str, dict[str, str]]:
+    """One hash over the source files (by path relative to ``base``) and each one's hash."""
+    each = {f.relative_to(base).as_posix() if f.is_relative_to(base) else str(f): file_sha256(f)
+            for f in files}
+    text = json.dumps(each, sort_keys=True)
+    return hashlib.sha256(text.encode()).hexdigest(), each
+
+
+def digest(value) -> str:
+    """sha256 of a JSON value in canonical form."""
+    text = json.dumps(value, sort_keys=True, separators=(",", ":"))
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+def cache_folder(path: Path, key: str) -> Path:
+    """Where conversions of ``path`` go: ``.pano-cache/<stem>-<key>/`` beside it, or under
+    pano's cache folder where the scene's folder is not writable."""
+    name = f"{dataset_name(path)}-{key[:16]}"
+    beside = path.parent / ".pano-cache"
+    try:
+        beside.mkdir(exist_ok=True)
+        if os.access(beside, os.W_OK):
+            return beside / name
+    except OSError:
+        pass
+    return cache_dir() / "imports" / name
+
+
+def check_file(path: Path) -> None:
+    """Refuse a path that is not a readable file."""
+    if not path.is_file():
+        raise PanoError(f"{path}: no such file")
+    if not os.access(path, os.R_OK):
+        raise PanoError(f"{path}: not readable")
