@@ -114,15 +114,23 @@ class Simulator:
 
         r = self.robot
         if isinstance(scene, Scene):
-            objs, offset = [export_obj(scene)], (0.0, 0.0, 0.0)
+            objs, offset, bounds = [export_obj(scene)], (0.0, 0.0, 0.0), None
             self._collider = BoxCollider(p, scene.boxes_array(COLLISION_KINDS), r)
         else:
-            objs, offset = scene.obj_files, scene.visual_offset
+            objs, offset = [b.obj for b in scene.bodies], scene.visual_offset
+            bounds = np.array([(b.lo, b.hi) for b in scene.bodies]) + offset
             self._collider = GridCollider(
                 scene.occupancy(r.ground_clearance, r.height, GRID_RESOLUTION), r)
-        for obj in objs:
-            visual = p.createVisualShape(pybullet.GEOM_MESH, fileName=str(obj))
-            p.createMultiBody(0, -1, visual, basePosition=offset)
+        self._bodies = [p.createMultiBody(0, -1, p.createVisualShape(
+            pybullet.GEOM_MESH, fileName=str(obj)), basePosition=offset) for obj in objs]
+        # TinyRenderer spends time on every body, in view or not, but skips transparent ones:
+        # bodies whose bounding box is outside the view frustum are made transparent
+        self.culling = bounds is not None and len(objs) > 1 and self.renderer == "tiny"
+        if bounds is not None:
+            lo, hi = bounds[:, 0], bounds[:, 1]
+            pick = np.array([[(k >> a) & 1 for a in range(3)] for k in range(8)], bool)
+            self._corners = np.where(pick[None], hi[:, None], lo[:, None])  # (B, 8, 3)
+        self._shown = np.ones(len(objs), bool)
         self._proj = p.computeProjectionMatrixFOV(r.fov_deg, 1.0, NEAR, FAR)
         self.pose = Pose2D(0.0, 0.0, 0.0)
 
@@ -181,6 +189,8 @@ class Simulator:
         eye = [pose.x, pose.y, r.camera_height]
         target = [pose.x + math.cos(pose.yaw), pose.y + math.sin(pose.yaw), r.camera_height]
         view = self._p.computeViewMatrix(eye, target, [0, 0, 1])
+        if self.culling:
+            self._show(self._in_view(eye, pose.yaw))
         _, _, rgba, zbuf, _ = self._p.getCameraImage(
             n, n, view, self._proj, renderer=self._render_flag, flags=self._no_seg,
             shadow=0, lightDirection=[0.4, 0.3, 1.0], lightAmbientCoeff=0.6,
@@ -191,6 +201,22 @@ class Simulator:
         valid = (zbuf < 1.0) & (depth >= r.depth_min) & (depth <= r.depth_max)
         depth_mm = np.where(valid, np.rint(depth * 1000.0), 0).astype(np.uint16)
         return RGBD(rgb, depth_mm)
+
+    def _in_view(self, eye: list[float], yaw: float) -> np.ndarray:
+        """Bodies whose bounding box is not wholly outside one plane of the view frustum
+        (widened by 2 degrees)."""
+        f = np.array([math.cos(yaw), math.sin(yaw), 0.0])
+        left, up = np.array([-f[1], f[0], 0.0]), np.array([0.0, 0.0, 1.0])
+        t = math.tan(math.radians(self.robot.fov_deg / 2 + 2))
+        planes = np.stack([f, t * f - left, t * f + left, t * f - up, t * f + up])
+        side = (self._corners - np.asarray(eye)) @ planes.T  # (B, 8, 5)
+        return (side.max(axis=1) >= 0).all(axis=1)
+
+    def _show(self, visible: np.ndarray) -> None:
+        for k in np.flatnonzero(visible != self._shown):
+            self._p.changeVisualShape(self._bodies[k], -1,
+                                      rgbaColor=[1, 1, 1, 1.0 if visible[k] else 0.0])
+        self._shown = visible
 
     def panorama(self, pose: Pose2D | None = None, views: int = 8) -> list[RGBD]:
         """``views`` frames at the pose (see ``panorama_poses``)."""

@@ -4,9 +4,11 @@ draws as the scan looks, their floors detected, rasterized for the navigation ma
 TinyRenderer ignores vertex colours, uses only a mesh's first material's texture and loads
 OBJ files only; pybullet fails on meshes above 131,072 vertices. So every material becomes
 its own body with its own texture, vertex and face colours are baked into a texture (one
-texel per triangle), every body holds at most ``MAX_FACES`` triangles, and the bodies are
-written as OBJ + MTL + PNG into a cache folder beside the scan, keyed by the hash of its
-files and the import options (files written atomically, ``meta.json`` last).
+texel per triangle), and a material with more than ``MAX_FACES`` triangles is cut into
+spatial tiles of ``TILE`` metres (and those into chunks of at most ``MAX_FACES``). The
+simulator skips the bodies outside the camera's view frustum. Bodies are written as OBJ +
+MTL + PNG into a cache folder beside the scan, keyed by the hash of its files and the import
+options (files written atomically, ``meta.json`` last).
 """
 
 from __future__ import annotations
@@ -27,6 +29,7 @@ from .spec import LOCAL, Occupancy, Rect
 
 IMPORT_VERSION = "pano-mesh-1"
 MAX_FACES = 40_000  # per body: 3 vertices per triangle stays below pybullet's 131,072
+TILE = 2.0  # m: side of the spatial tiles a large material is cut into
 UP_FACING = 0.87  # normal z of a surface the robot can stand on (within 30 degrees of level)
 FLOOR_TOL = 0.05  # m: support surfaces this far above or below the floor level still carry it
 MIN_FLOOR_AREA = 1.0  # m² of level surface that makes a floor
@@ -43,6 +46,15 @@ class Floor:
     area: float
 
 
+@dataclass(frozen=True)
+class Body:
+    """One visual body: its OBJ file and the corners of its bounding box (scan coordinates)."""
+
+    obj: Path
+    lo: tuple[float, float, float]
+    hi: tuple[float, float, float]
+
+
 @dataclass
 class MeshScene:
     """An imported mesh scan on one of its floors (the floor is moved to z = 0)."""
@@ -52,7 +64,7 @@ class MeshScene:
     floors: list[Floor]
     floor: Floor
     triangles: np.ndarray  # (F, 3, 3) float32: the scan with up axis and scale applied
-    obj_files: list[Path]
+    bodies: list[Body]
     bounds: Rect = (0.0, 0.0, 0.0, 0.0)
     rooms: list = field(default_factory=list)
     doors: list = field(default_factory=list)
@@ -99,7 +111,7 @@ class MeshScene:
         return {"name": self.name, "generator": IMPORT_VERSION, "source": source,
                 "floors": [[round(f.z, 4), round(f.area, 3)] for f in self.floors],
                 "floor": [round(self.floor.z, 4), round(self.floor.area, 3)],
-                "triangles": len(self.triangles), "bodies": len(self.obj_files),
+                "triangles": len(self.triangles), "bodies": len(self.bodies),
                 "bounds": [round(v, 4) for v in self.bounds]}
 
     def occupancy(self, z_lo: float, z_hi: float, resolution: float) -> Occupancy:
@@ -268,8 +280,8 @@ def load_mesh(path: Path, options: ImportOptions, name: str) -> MeshScene:
     floor = _choose_floor(path, triangles, floors, options)
     source = {"path": str(path), "format": path.suffix.lower().lstrip("."), "sha256": sha,
               "files": each, "options": options.to_dict(), "cache": str(folder)}
-    return MeshScene(name, source, floors, floor, triangles,
-                     [folder / f for f in meta["bodies"]])
+    bodies = [Body(folder / b["obj"], tuple(b["lo"]), tuple(b["hi"])) for b in meta["bodies"]]
+    return MeshScene(name, source, floors, floor, triangles, bodies)
 
 
 def _choose_floor(path: Path, triangles: np.ndarray, floors: list[Floor],
@@ -360,16 +372,15 @@ def _convert(path: Path, options: ImportOptions, folder: Path) -> tuple[np.ndarr
         image, uv = textured
         png = f"texture-{len(bodies):04d}.png"
         write_png(folder / png, image)
-        for k in range(0, len(faces), MAX_FACES):
-            sl = slice(k, k + MAX_FACES)
-            bodies.append(_write_body(folder, len(bodies), tris[sl], uv[faces[sl]], png))
+        for sel in _chunks(tris):
+            bodies.append(_write_body(folder, len(bodies), tris[sel], uv[faces[sel]], png))
     if baked_tris:
         tris, colours = np.concatenate(baked_tris), np.concatenate(baked_colours)
-        for k in range(0, len(tris), MAX_FACES):
-            image, uvs = _bake(colours[k:k + MAX_FACES])
+        for sel in _chunks(tris):
+            image, uvs = _bake(colours[sel])
             png = f"baked-{len(bodies):04d}.png"
             write_png(folder / png, image)
-            bodies.append(_write_body(folder, len(bodies), tris[k:k + MAX_FACES], uvs, png))
+            bodies.append(_write_body(folder, len(bodies), tris[sel], uvs, png))
     triangles = np.concatenate(triangles)
     if not np.isfinite(triangles).all():
         raise PanoError(f"{path}: the mesh has non-finite vertices")
@@ -383,6 +394,18 @@ def _convert(path: Path, options: ImportOptions, folder: Path) -> tuple[np.ndarr
     atomic_write(folder / "triangles.npy", save)
     atomic_write(folder / "meta.json", lambda tmp: Path(tmp).write_text(json.dumps(meta)))
     return triangles, meta
+
+
+def _chunks(tris: np.ndarray) -> list[np.ndarray]:
+    """Triangle indices per body: all of them when they fit one body, else by spatial tile
+    of ``TILE`` metres (by centroid), each tile cut into pieces of at most ``MAX_FACES``."""
+    if len(tris) <= MAX_FACES:
+        return [np.arange(len(tris))]
+    key = np.floor(tris.mean(1)[:, :2] / TILE).astype(np.int64)
+    order = np.lexsort((key[:, 1], key[:, 0]))
+    breaks = np.flatnonzero((np.diff(key[order], axis=0) != 0).any(1)) + 1
+    return [tile[k:k + MAX_FACES] for tile in np.split(order, breaks)
+            for k in range(0, len(tile), MAX_FACES)]
 
 
 def _bake(colours: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -399,8 +422,9 @@ def _bake(colours: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return image, np.repeat(uv[:, None, :], 3, axis=1)
 
 
-def _write_body(folder: Path, k: int, tris: np.ndarray, uvs: np.ndarray, png: str) -> str:
-    """One body: ``body-K.obj`` + ``.mtl`` with one textured material; flat normals."""
+def _write_body(folder: Path, k: int, tris: np.ndarray, uvs: np.ndarray, png: str) -> dict:
+    """One body: ``body-K.obj`` + ``.mtl`` with one textured material, flat normals; returns
+    its entry of ``meta.json`` (file name and bounding box)."""
     name = f"body-{k:04d}"
     normals, _ = _normals(tris)
     n = len(tris)
@@ -418,4 +442,5 @@ def _write_body(folder: Path, k: int, tris: np.ndarray, uvs: np.ndarray, png: st
     atomic_write(folder / f"{name}.mtl", lambda tmp: Path(tmp).write_text(
         f"newmtl m\nKa 1 1 1\nKd 1 1 1\nKs 0 0 0\nmap_Kd {png}\n"))
     atomic_write(folder / f"{name}.obj", lambda tmp: Path(tmp).write_text(buf.getvalue()))
-    return f"{name}.obj"
+    return {"obj": f"{name}.obj", "lo": tris.reshape(-1, 3).min(0).tolist(),
+            "hi": tris.reshape(-1, 3).max(0).tolist()}
