@@ -1,6 +1,7 @@
 """ROS map_server maps (``map.yaml`` + PGM/PNG image) as box scenes: walls extruded from the
 occupied and unknown cells that border free space, floors over the free cells, a ceiling;
-textures vary by region (a watershed split of free space) so that views differ.
+textures vary by region (a watershed split of free space) so that views differ. The other
+occupied and unknown cells are boxes too, with no face drawn: collision geometry only.
 
 Cells are classified as map_server's trinary mode does: p = (255 - value) / 255 (value / 255
 with ``negate: 1``); occupied where p > occupied_thresh, free where p < free_thresh, unknown
@@ -168,6 +169,11 @@ def load_rosmap(path: Path, options: ImportOptions, name: str) -> Scene:
                 else:
                     boxes.append(Box((x0, y0, 0.0), (x1, y1, h), 2 * r - 1, "wall", 1.0,
                                      "+x-x+y-y"))
+    # the rest of the occupied and unknown cells: boxes that are never drawn, so the robot's
+    # collisions agree with the map everywhere on it
+    for i0, i1, j0, j1 in rectangles(~free & ~wall):
+        (x0, y0), (x1, y1) = xy(i0, i1, j0, j1)
+        boxes.append(Box((x0, y0, 0.0), (x1, y1, h), 0, "wall", 1.0, ""))
     ii, jj = np.nonzero(free | wall)
     (x0, y0), (x1, y1) = xy(ii.min(), ii.max() + 1, jj.min(), jj.max() + 1)
     boxes.append(Box((x0, y0, h), (x1, y1, h + 0.05), 0, "ceiling", 3.0, "-z"))
