@@ -199,3 +199,15 @@ def test_bad_meshes_are_one_line_errors_naming_the_file(files, tmp_path, capsys)
                     "apply to imported files only")
     _one_line_error(capsys, [*show, "--env", str(files["obj"]), "--scale", "0"],
                     "--scale must be a positive number")
+
+
+def test_egl_draws_the_baked_colours_too(files):
+    scene = load_mesh(files["ply"], ImportOptions(), "mesh")
+    try:
+        egl = Simulator(scene, resolution=32, renderer="egl")
+    except PanoError as exc:
+        pytest.skip(str(exc))
+    with egl:
+        assert not egl.culling
+        for side, yaw in {"+x": 0.0, "+y": math.pi / 2}.items():
+            assert_colour(centre(egl.render(Pose2D(2.5, 2.0, yaw))), scans.SIDE_RGB[side])
