@@ -1,8 +1,10 @@
 """Mesh scans as envs: textured OBJ, vertex-coloured PLY, a two-storey y-up GLB."""
 
+import importlib.util
 import json
 import math
 import shutil
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -191,6 +193,10 @@ def test_bad_meshes_are_one_line_errors_naming_the_file(files, tmp_path, capsys)
     (tmp_path / "wall.obj").write_text("v 0 0 0\nv 3 0 0\nv 3 0 2\nv 0 0 2\nf 1 2 3\nf 1 3 4\n")
     _one_line_error(capsys, [*show, "--env", str(tmp_path / "wall.obj")],
                     "wall.obj: no floor found", "--up-axis y")
+    (tmp_path / "closet.obj").write_text("v 0 0 0\nv 1.2 0 0\nv 1.2 1 0\nv 0 1 0\nf 1 2 3\n"
+                                         "f 1 3 4\n")
+    _one_line_error(capsys, [*show, "--env", str(tmp_path / "closet.obj")],
+                    "closet.obj: a robot of 0.56 m diameter fits in only")
     _one_line_error(capsys, [*show, "--env", str(files["obj"]), "--floor", "1.5:2.2"],
                     "room.obj: no floor between z = 1.5 and 2.2 m")
     _one_line_error(capsys, [*show, "--env", str(files["obj"]), "--floor", "up"],
@@ -211,3 +217,25 @@ def test_egl_draws_the_baked_colours_too(files):
         assert not egl.culling
         for side, yaw in {"+x": 0.0, "+y": math.pi / 2}.items():
             assert_colour(centre(egl.render(Pose2D(2.5, 2.0, yaw))), scans.SIDE_RGB[side])
+
+
+@pytest.mark.slow
+def test_a_scan_of_340k_triangles_imports_chunked_and_renders_the_same_culled(tmp_path):
+    spec = importlib.util.spec_from_file_location(
+        "bench_import", Path(__file__).parent.parent / "pipelines" / "bench_import.py")
+    bench = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench)
+    assert bench.synthetic_scan(tmp_path / "scan.ply", cell=0.05) > 300_000
+    scene = load_mesh(tmp_path / "scan.ply", ImportOptions(), "scan")
+    sizes = [b.obj.read_text().count("\nf ") for b in scene.bodies]
+    assert sum(sizes) == len(scene.triangles) and max(sizes) <= imp.MAX_FACES
+    navmap = NavMap.from_scene(scene)
+    assert navmap.free_area > 60  # the four rooms, joined by their doors
+    with Simulator(scene, resolution=32, renderer="tiny") as sim:
+        poses = navmap.sample_poses(np.random.default_rng(0), 300)
+        assert not [p for p in poses if sim.collides(p)]
+        culled = sim.panorama(poses[0])
+        sim.culling = False
+        sim._show(np.ones(len(scene.bodies), bool))
+        for a, b in zip(culled, sim.panorama(poses[0]), strict=True):
+            np.testing.assert_array_equal(a.rgb, b.rgb)
