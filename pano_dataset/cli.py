@@ -32,7 +32,7 @@ def _import_options(args: argparse.Namespace):
 
 
 def _open_env(args: argparse.Namespace):
-    """(scene, dataset name, import options) of ``--env`` and the import options."""
+    """The scene of ``--env``, its dataset name and the import options given."""
     from .scenes import env_name, open_env
     from .scenes.sources import is_path
 

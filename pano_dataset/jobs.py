@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from .config import PLANNER, BuildConfig
+from .errors import PanoError
 from .expert import Trajectory, expert_trajectories
 from .features import ACTION_NAMES, FRAME_NS, frame, png_bytes, trajectory_frame
 from .goals import Goal, sample_goals
@@ -45,9 +46,13 @@ def goal_set(config: BuildConfig, navmap: NavMap) -> list[Goal]:
 
 
 def scene_and_map(config: BuildConfig):
-    """The config's scene and navigation map (cached per process); a robot that fits nowhere
-    is refused here."""
-    return _scene_and_map(config.scene_args(), config.robot)
+    """The config's scene and navigation map (cached per process); a robot that fits nowhere,
+    or an imported file changed since the config was made, is refused here."""
+    scene, navmap = _scene_and_map(config.scene_args(), config.robot)
+    if scene.sha256 != config.scene_sha256:
+        raise PanoError(f"{config.source or config.env}: the scene changed (its hash is not the "
+                        "build's); run the command again")
+    return scene, navmap
 
 
 @functools.lru_cache(maxsize=2)

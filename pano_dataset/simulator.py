@@ -19,6 +19,7 @@ import numpy as np
 
 from .collision import COLLISION_KINDS, BoxCollider, GridCollider
 from .errors import PanoError
+from .navmap import RESOLUTION as GRID_RESOLUTION  # mesh scans collide with the map's grid
 from .pose import Pose2D
 from .robot import RobotConfig
 from .scenes import SceneLike
@@ -27,7 +28,6 @@ from .scenes.spec import Scene
 
 RENDERERS = ("auto", "tiny", "egl")
 NEAR, FAR = 0.02, 100.0  # clip planes (m); depth outside the robot's range reads 0
-GRID_RESOLUTION = 0.01  # m: the collision grid of mesh scans (the navigation map's)
 COLLISION_SUBSTEP = 0.05  # forward moves are checked every 5 cm
 
 

@@ -187,45 +187,51 @@ def _rasterize(polygons: list[np.ndarray], origin, resolution: float,
     return grid.astype(bool)
 
 
-def detect_floors(triangles: np.ndarray) -> list[Floor]:
-    """Storeys from the area of upward-facing triangles by height: the largest levels of at
-    least ``MIN_FLOOR_AREA``, each ``MIN_STOREY`` from a larger one, lowest first."""
+def _up_facing(triangles: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Centroid heights and areas of the upward-facing triangles."""
     t = triangles.astype(np.float64)
     n, area = _normals(t)
     up = n[:, 2] > UP_FACING
-    if not up.any():
-        return []
-    z, a = t[up][..., 2].mean(1), area[up]
+    return t[up][..., 2].mean(1), area[up]
+
+
+def _level_areas(z: np.ndarray, a: np.ndarray) -> tuple[np.ndarray, float]:
+    """Area within +-2 bins (+-4 cm) of every ``BIN`` bin of height, and bin 0's height."""
     lo = math.floor(z.min() / BIN)
     bins = np.bincount(np.floor(z / BIN).astype(np.int64) - lo, weights=a)
-    window = np.convolve(bins, np.ones(5), mode="same")  # +-2 bins: +-4 cm
+    return np.convolve(bins, np.ones(5), mode="same"), lo * BIN
+
+
+def _level(z: np.ndarray, a: np.ndarray, k: int, base: float) -> Floor:
+    """The floor at bin ``k``: area-weighted height and area within ``FLOOR_TOL``."""
+    near = np.abs(z - (base + (k + 0.5) * BIN)) <= FLOOR_TOL
+    return Floor(float(np.average(z[near], weights=a[near])), float(a[near].sum()))
+
+
+def detect_floors(triangles: np.ndarray) -> list[Floor]:
+    """Storeys from the area of upward-facing triangles by height: the largest levels of at
+    least ``MIN_FLOOR_AREA``, each ``MIN_STOREY`` from a larger one, lowest first."""
+    z, a = _up_facing(triangles)
+    if not len(z):
+        return []
+    window, base = _level_areas(z, a)
     chosen: list[int] = []
     for k in np.argsort(-window, kind="stable"):
         if window[k] < MIN_FLOOR_AREA:
             break
         if all(abs(int(k) - c) * BIN >= MIN_STOREY for c in chosen):
             chosen.append(int(k))
-    floors = []
-    for k in sorted(chosen):
-        centre = (k + lo + 0.5) * BIN
-        near = np.abs(z - centre) <= FLOOR_TOL
-        floors.append(Floor(float(np.average(z[near], weights=a[near])), float(a[near].sum())))
-    return floors
+    return [_level(z, a, k, base) for k in sorted(chosen)]
 
 
 def floor_in_range(triangles: np.ndarray, lo: float, hi: float) -> Floor | None:
     """The level with the most upward-facing area between heights ``lo`` and ``hi``."""
-    t = triangles.astype(np.float64)
-    n, area = _normals(t)
-    z = t[..., 2].mean(1)
-    sel = (n[:, 2] > UP_FACING) & (z >= lo) & (z <= hi)
-    if area[sel].sum() < MIN_FLOOR_AREA:
+    z, a = _up_facing(triangles)
+    sel = (z >= lo) & (z <= hi)
+    if a[sel].sum() < MIN_FLOOR_AREA:
         return None
-    z, a = z[sel], area[sel]
-    bins = np.bincount(np.floor((z - lo) / BIN).astype(np.int64), weights=a)
-    centre = lo + (int(np.argmax(np.convolve(bins, np.ones(5), mode="same"))) + 0.5) * BIN
-    near = np.abs(z - centre) <= FLOOR_TOL
-    return Floor(float(np.average(z[near], weights=a[near])), float(a[near].sum()))
+    window, base = _level_areas(z[sel], a[sel])
+    return _level(z[sel], a[sel], int(np.argmax(window)), base)
 
 
 # ---------------------------------------------------------------------------- loading
