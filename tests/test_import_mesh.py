@@ -46,12 +46,27 @@ def assert_colour(rendered, source):
 
 def test_textured_obj_is_a_body_per_material_in_its_colours(room):
     assert len(room.bodies) == 2 and len(room.triangles) == 22
+    assert all("map_Kd texture-" in b.obj.with_suffix(".mtl").read_text() for b in room.bodies)
     assert [f.z for f in room.floors] == [0.0] and room.floor.area == pytest.approx(20.0)
     with Simulator(room, resolution=32, renderer="tiny") as sim:
         wall = sim.render(Pose2D(1.5, 2.0, math.pi))  # facing the x = 0 wall
         assert_colour(centre(wall), scans.WALL_RGB)
         assert centre(wall, 1).sum() > 0 and wall.depth[16, 16] == pytest.approx(1500, abs=30)
         assert_colour(wall.rgb[-2:, 12:20].reshape(-1, 3).mean(0), scans.FLOOR_RGB)
+
+
+def test_textured_glb_pbr_materials_render_their_textures(files, tmp_path):
+    import trimesh
+
+    glb = tmp_path / "room.glb"
+    trimesh.load(files["obj"], force="scene").export(glb)  # PBR baseColorTexture materials
+    scene = load_mesh(glb, ImportOptions(), "room")
+    assert len(scene.bodies) == 2  # each with its own texture, not baked colours
+    assert all("map_Kd texture-" in b.obj.with_suffix(".mtl").read_text() for b in scene.bodies)
+    with Simulator(scene, resolution=32, renderer="tiny") as sim:
+        wall = sim.render(Pose2D(1.5, 2.0, math.pi))
+    assert_colour(centre(wall), scans.WALL_RGB)
+    assert_colour(wall.rgb[-2:, 12:20].reshape(-1, 3).mean(0), scans.FLOOR_RGB)
 
 
 def test_vertex_colours_are_baked_into_the_texture(files):
@@ -239,3 +254,16 @@ def test_a_scan_of_340k_triangles_imports_chunked_and_renders_the_same_culled(tm
         sim._show(np.ones(len(scene.bodies), bool))
         for a, b in zip(culled, sim.panorama(poses[0]), strict=True):
             np.testing.assert_array_equal(a.rgb, b.rgb)
+
+
+@pytest.mark.parametrize("path,name", [("hm3d/00800-TEEsavR23oF/TEEsavR23oF.basis.glb",
+                                        "TEEsavR23oF"), ("replica/room_0/mesh.ply", "mesh"),
+                                       ("scans/my scan (1).obj", "my-scan-1"),
+                                       ("maps/lab.v2.yaml", "lab.v2")])
+def test_dataset_names_are_sanitized_stems(path, name):
+    from pano_dataset.scenes import env_name
+
+    assert env_name(path) == name
+    assert env_name(path, "room-0") == "room-0"
+    with pytest.raises(PanoError, match="invalid --name"):
+        env_name(path, "a/b")
