@@ -65,15 +65,25 @@ def synthetic_scan(path: Path, cell: float = 0.04, seed: int = 0) -> int:
     surface((w, d, 0), (0, 0, h), (-w, 0, 0), (160, 190, 200))
     surface((0, d, 0), (0, 0, h), (0, -d, 0), (190, 160, 200))
     surface((w, 0, 0), (0, 0, h), (0, d, 0), (170, 200, 160))
-    # inner walls (both faces) on x = w/2 and y = d/2, a 1.2 m door into every room
+    # inner walls on x = w/2 and y = d/2 (two faces 10 cm apart, facing out of the wall, and
+    # jambs at the doors): a 1.2 m door into every room
     x, y = w / 2, d / 2
+    a, b = (210, 170, 120), (120, 170, 210)
     for y0, y1 in ((0, d / 4 - 0.6), (d / 4 + 0.6, 3 * d / 4 - 0.6), (3 * d / 4 + 0.6, d)):
-        surface((x - 0.05, y0, 0), (0, y1 - y0, 0), (0, 0, h), (210, 170, 120))
-        surface((x + 0.05, y1, 0), (0, y0 - y1, 0), (0, 0, h), (210, 170, 120))
+        surface((x - 0.05, y1, 0), (0, y0 - y1, 0), (0, 0, h), a)  # faces -x
+        surface((x + 0.05, y0, 0), (0, y1 - y0, 0), (0, 0, h), a)  # faces +x
+        if y0 > 0:
+            surface((x - 0.05, y0, 0), (0.1, 0, 0), (0, 0, h), a)  # faces -y
+        if y1 < d:
+            surface((x + 0.05, y1, 0), (-0.1, 0, 0), (0, 0, h), a)  # faces +y
     for x0, x1 in ((0, w / 4 - 0.6), (w / 4 + 0.6, x - 0.05), (x + 0.05, 3 * w / 4 - 0.6),
                    (3 * w / 4 + 0.6, w)):
-        surface((x1, y - 0.05, 0), (x0 - x1, 0, 0), (0, 0, h), (120, 170, 210))
-        surface((x0, y + 0.05, 0), (x1 - x0, 0, 0), (0, 0, h), (120, 170, 210))
+        surface((x0, y - 0.05, 0), (x1 - x0, 0, 0), (0, 0, h), b)  # faces -y
+        surface((x1, y + 0.05, 0), (x0 - x1, 0, 0), (0, 0, h), b)  # faces +y
+        if x0 in (w / 4 + 0.6, 3 * w / 4 + 0.6):
+            surface((x0, y + 0.05, 0), (0, -0.1, 0), (0, 0, h), b)  # faces -x
+        if x1 in (w / 4 - 0.6, 3 * w / 4 - 0.6):
+            surface((x1, y - 0.05, 0), (0, 0.1, 0), (0, 0, h), b)  # faces +x
     # furniture: a box in each room (sides facing out, top up)
     for cx, cy in ((2.5, 2.0), (9.0, 2.5), (3.0, 7.0), (9.5, 6.5)):
         sx, sy, sz = 1.2, 0.7, 0.8
