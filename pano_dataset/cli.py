@@ -19,6 +19,31 @@ def _robot(path: str | None):
     return RobotConfig.from_file(path) if path else RobotConfig()
 
 
+def _import_options(args: argparse.Namespace):
+    """The import options given on the command line (None where none was)."""
+    from .scenes import ImportOptions
+    from .scenes.sources import parse_floor
+
+    floor, floor_range = parse_floor(args.floor)
+    given = {"up_axis": args.up_axis, "scale": args.scale, "floor": floor,
+             "floor_range": floor_range, "wall_height": args.wall_height}
+    given = {k: v for k, v in given.items() if v is not None}
+    return ImportOptions(**given) if given else None
+
+
+def _open_env(args: argparse.Namespace):
+    """The scene of ``--env``, its dataset name and the import options given."""
+    from .scenes import env_name, open_env
+    from .scenes.sources import is_path
+
+    options = _import_options(args)
+    if args.name is not None and not is_path(args.env):
+        raise PanoError(f"--name applies to imported files only, not to the built-in "
+                        f"{args.env!r}")
+    name = env_name(args.env, args.name)
+    return open_env(args.env, options, name), name, options
+
+
 def cmd_envs(args: argparse.Namespace) -> int:
     from .scenes import BUILTIN, load_scene
 
@@ -40,20 +65,22 @@ def cmd_show(args: argparse.Namespace) -> int:
         raise PanoError("show needs either a dataset PATH or --env NAME (not both)")
     if args.path is not None:
         return _show_dataset(Path(args.path), args.out)
-    from .scenes import load_scene
     from .simulator import check_resolution, resolve_renderer
 
-    scene = load_scene(args.env)
     robot = _robot(args.robot)
+    out = Path(args.out) if args.out else None
+    if out is not None and out.suffix.lower() != ".png":
+        raise PanoError(f"--out must name a .png file, got {out}")
+    scene, name, _ = _open_env(args)
     check_resolution(args.resolution)
     resolve_renderer(args.renderer)
     if args.views < 1:
         raise PanoError(f"--views must be at least 1, got {args.views}")
-    from .show import show_env
+    from .show import describe, show_env
 
-    out = Path(args.out or f"{args.env}.png")
-    if out.suffix.lower() != ".png":
-        raise PanoError(f"--out must name a .png file, got {out}")
+    for line in describe(scene):
+        print(line)
+    out = out or Path(f"{name}.png")
     show_env(scene, out, robot, resolution=args.resolution, views=args.views, seed=args.seed,
              renderer=args.renderer)
     print(f"wrote {out}")
@@ -79,21 +106,25 @@ def cmd_build(args: argparse.Namespace) -> int:
 
     from .build import build, summary_lines
     from .config import BuildConfig, default_workers, preset_values
-    from .scenes import load_scene
     from .simulator import resolve_renderer
 
-    scene = load_scene(args.env)
-    values = preset_values(args.preset, args.env)
+    scene, name, options = _open_env(args)
+    values = preset_values(args.preset, name)
     for key in ("goals", "episodes", "views", "pairs", "resolution"):
         if getattr(args, key) is not None:
             values[key] = getattr(args, key)
+    if args.license is not None and scene.source is None:
+        raise PanoError(f"--license applies to imported files only, not to the built-in "
+                        f"{args.env!r}")
     config = BuildConfig(
-        env=args.env, scene_sha256=scene.sha256, kind=args.kind, seed=args.seed,
+        env=name, scene_sha256=scene.sha256, kind=args.kind, seed=args.seed,
         renderer=resolve_renderer(args.renderer), robot=_robot(args.robot), raw=not args.no_raw,
         out=Path(args.out) if args.out else None, repo_prefix=args.repo_prefix,
         workers=default_workers() if args.workers is None else args.workers,
         overwrite=args.overwrite,
-        command=" ".join(["pano-dataset", *map(shlex.quote, sys.argv[1:])]), **values)
+        command=" ".join(["pano-dataset", *map(shlex.quote, sys.argv[1:])]),
+        source=scene.source["path"] if scene.source else None, import_options=options,
+        license=args.license, **values)
     t0 = time.time()
     results = build(config, dry_run=args.dry_run)
     if not args.dry_run:
@@ -140,6 +171,20 @@ def cmd_verify(args: argparse.Namespace) -> int:
     return 1 if failed else 0
 
 
+def _env_arguments(p: argparse.ArgumentParser, required: bool) -> None:
+    p.add_argument("--env", required=required, help="built-in environment name (see `envs`), or "
+                   "a mesh scan (.obj, .glb, .gltf, .ply) or ROS map (.yaml) to import")
+    p.add_argument("--name", help="dataset name of an imported file (default: its stem)")
+    g = p.add_argument_group("import options (mesh scans and ROS maps)")
+    g.add_argument("--up-axis", choices=["z", "y"], help="the mesh's up axis (default z; y for "
+                   "Habitat / Matterport GLB)")
+    g.add_argument("--scale", type=float, help="metres per mesh unit (default 1)")
+    g.add_argument("--floor", help="storey of a multi-storey mesh: N (0 = lowest, the default; "
+                   "`show` lists them) or LO:HI, the height range of its floor in metres")
+    g.add_argument("--wall-height", type=float, help="height of a ROS map's walls in metres "
+                   "(default 2.5)")
+
+
 def build_parser() -> argparse.ArgumentParser:
     from . import __version__
     from .config import KINDS
@@ -158,12 +203,13 @@ def build_parser() -> argparse.ArgumentParser:
                        "PNGs of the data - trajectories on the map with train and test goals, "
                        "panorama strips, labelled goal pairs, autoencoder views, rejection "
                        "statistics - and a Markdown summary, into --out DIR (default "
-                       "<env>-show/). With --env: one PNG of the environment - map, rooms, "
-                       "doors and sample views.")
+                       "<env>-show/). With --env (a built-in, a mesh scan or a ROS map): one PNG "
+                       "of the environment - map, rooms, doors and sample views - to check an "
+                       "import before building.")
     p.add_argument("path", metavar="PATH", nargs="?", help="a dataset root or folder of roots")
-    p.add_argument("--env", help="built-in environment name (see `envs`)")
+    _env_arguments(p, required=False)
     p.add_argument("--out", help="with PATH: the folder to write (default: <env>-show/); "
-                   "with --env: the PNG file (default: ENV.png)")
+                   "with --env: the PNG file (default: NAME.png)")
     p.add_argument("--resolution", type=int, default=128, help="view size in pixels (square)")
     p.add_argument("--views", type=int, default=8, help="number of sample views")
     p.add_argument("--seed", type=int, default=0, help="seed of the sample view poses")
@@ -176,7 +222,9 @@ def build_parser() -> argparse.ArgumentParser:
                        "<env>-panoramas (one 8-view episode per goal), <env>-trajectories "
                        "(expert episodes to those goals), <env>-autoencoder (random views) and "
                        "<env>-goal_pairs (views near or away from the goals).")
-    p.add_argument("--env", required=True, help="built-in environment name (see `envs`)")
+    _env_arguments(p, required=True)
+    p.add_argument("--license", help="licence of an imported scan or map, recorded in the "
+                   "manifest and the dataset card beside its path and hash")
     p.add_argument("--kind", default="all", choices=["all", *KINDS],
                    help="what to build (default: every kind; trajectories and goal_pairs also "
                    "build the panoramas they refer to)")

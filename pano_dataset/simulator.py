@@ -1,8 +1,9 @@
 """The pybullet simulator: a robot that moves in discrete actions and renders RGBD views.
 
-pybullet runs headless (DIRECT). The static scene is one textured mesh body for rendering; its
-boxes are pybullet collision shapes, and the robot is a cylinder shape, not a body (it would be
-drawn in its own camera): collisions are ``getClosestPoints`` queries between the shapes.
+pybullet runs headless (DIRECT). A box scene is one textured mesh body for rendering, an
+imported mesh scan a body per material and chunk; collisions are checked by
+``collision.py`` (pybullet shapes for boxes, the 1 cm grid for scans), never with a robot
+body (it would be drawn in its own camera).
 """
 
 from __future__ import annotations
@@ -16,15 +17,17 @@ from enum import IntEnum
 
 import numpy as np
 
+from .collision import COLLISION_KINDS, BoxCollider, GridCollider
 from .errors import PanoError
+from .navmap import RESOLUTION as GRID_RESOLUTION  # mesh scans collide with the map's grid
 from .pose import Pose2D
 from .robot import RobotConfig
+from .scenes import SceneLike
 from .scenes.mesh import export_obj
 from .scenes.spec import Scene
 
 RENDERERS = ("auto", "tiny", "egl")
 NEAR, FAR = 0.02, 100.0  # clip planes (m); depth outside the robot's range reads 0
-COLLISION_KINDS = ("wall", "lintel", "furniture", "picture")
 COLLISION_SUBSTEP = 0.05  # forward moves are checked every 5 cm
 
 
@@ -87,7 +90,7 @@ class Simulator:
         frame = sim.render()                # frame.rgb, frame.depth (mm)
     """
 
-    def __init__(self, scene: Scene, robot: RobotConfig | None = None, resolution: int = 128,
+    def __init__(self, scene: SceneLike, robot: RobotConfig | None = None, resolution: int = 128,
                  renderer: str = "auto") -> None:
         import pybullet
         from pybullet_utils.bullet_client import BulletClient
@@ -109,20 +112,25 @@ class Simulator:
                              else pybullet.ER_TINY_RENDERER)
         self._no_seg = pybullet.ER_NO_SEGMENTATION_MASK
 
-        obj = export_obj(scene)
-        visual = p.createVisualShape(pybullet.GEOM_MESH, fileName=str(obj))
-        p.createMultiBody(0, -1, visual)
-        # collision geometry: one pybullet box shape per scene box, queried against the robot's
-        # cylinder shape directly (bodies would be drawn by TinyRenderer, and a compound shape
-        # holds at most 16 children); a numpy bounding-box test picks the candidates
-        self._boxes = scene.boxes_array(COLLISION_KINDS)
-        self._box_shapes = [
-            (p.createCollisionShape(pybullet.GEOM_BOX, halfExtents=((b[3:] - b[:3]) / 2).tolist()),
-             ((b[3:] + b[:3]) / 2).tolist()) for b in self._boxes]
         r = self.robot
-        self._robot_shape = p.createCollisionShape(
-            pybullet.GEOM_CYLINDER, radius=r.radius, height=r.height - r.ground_clearance)
-        self._robot_z = r.ground_clearance + (r.height - r.ground_clearance) / 2
+        if isinstance(scene, Scene):
+            objs, offset, bounds = [export_obj(scene)], (0.0, 0.0, 0.0), None
+            self._collider = BoxCollider(p, scene.boxes_array(COLLISION_KINDS), r)
+        else:
+            objs, offset = [b.obj for b in scene.bodies], scene.visual_offset
+            bounds = np.array([(b.lo, b.hi) for b in scene.bodies]) + offset
+            self._collider = GridCollider(
+                scene.occupancy(r.ground_clearance, r.height, GRID_RESOLUTION), r)
+        self._bodies = [p.createMultiBody(0, -1, p.createVisualShape(
+            pybullet.GEOM_MESH, fileName=str(obj)), basePosition=offset) for obj in objs]
+        # TinyRenderer spends time on every body, in view or not, but skips transparent ones:
+        # bodies whose bounding box is outside the view frustum are made transparent
+        self.culling = bounds is not None and len(objs) > 1 and self.renderer == "tiny"
+        if bounds is not None:
+            lo, hi = bounds[:, 0], bounds[:, 1]
+            pick = np.array([[(k >> a) & 1 for a in range(3)] for k in range(8)], bool)
+            self._corners = np.where(pick[None], hi[:, None], lo[:, None])  # (B, 8, 3)
+        self._shown = np.ones(len(objs), bool)
         self._proj = p.computeProjectionMatrixFOV(r.fov_deg, 1.0, NEAR, FAR)
         self.pose = Pose2D(0.0, 0.0, 0.0)
 
@@ -147,19 +155,7 @@ class Simulator:
     # ------------------------------------------------------------------ motion
     def collides(self, pose: Pose2D) -> bool:
         """True when the robot's cylinder at ``pose`` touches the scene."""
-        r = self.robot.radius
-        b = self._boxes
-        near = np.flatnonzero((b[:, 0] - r <= pose.x) & (pose.x <= b[:, 3] + r)
-                              & (b[:, 1] - r <= pose.y) & (pose.y <= b[:, 4] + r))
-        pos = [pose.x, pose.y, self._robot_z]
-        for k in near:
-            shape, centre = self._box_shapes[k]
-            if self._p.getClosestPoints(bodyA=-1, bodyB=-1, distance=0.0,
-                                        collisionShapeA=shape, collisionShapePositionA=centre,
-                                        collisionShapeB=self._robot_shape,
-                                        collisionShapePositionB=pos):
-                return True
-        return False
+        return self._collider.collides(pose.x, pose.y)
 
     def reset(self, pose: Pose2D) -> None:
         """Place the robot; a pose that touches the scene is refused."""
@@ -193,6 +189,8 @@ class Simulator:
         eye = [pose.x, pose.y, r.camera_height]
         target = [pose.x + math.cos(pose.yaw), pose.y + math.sin(pose.yaw), r.camera_height]
         view = self._p.computeViewMatrix(eye, target, [0, 0, 1])
+        if self.culling:
+            self._show(self._in_view(eye, pose.yaw))
         _, _, rgba, zbuf, _ = self._p.getCameraImage(
             n, n, view, self._proj, renderer=self._render_flag, flags=self._no_seg,
             shadow=0, lightDirection=[0.4, 0.3, 1.0], lightAmbientCoeff=0.6,
@@ -203,6 +201,22 @@ class Simulator:
         valid = (zbuf < 1.0) & (depth >= r.depth_min) & (depth <= r.depth_max)
         depth_mm = np.where(valid, np.rint(depth * 1000.0), 0).astype(np.uint16)
         return RGBD(rgb, depth_mm)
+
+    def _in_view(self, eye: list[float], yaw: float) -> np.ndarray:
+        """Bodies whose bounding box is not wholly outside one plane of the view frustum
+        (widened by 2 degrees)."""
+        f = np.array([math.cos(yaw), math.sin(yaw), 0.0])
+        left, up = np.array([-f[1], f[0], 0.0]), np.array([0.0, 0.0, 1.0])
+        t = math.tan(math.radians(self.robot.fov_deg / 2 + 2))
+        planes = np.stack([f, t * f - left, t * f + left, t * f - up, t * f + up])
+        side = (self._corners - np.asarray(eye)) @ planes.T  # (B, 8, 5)
+        return (side.max(axis=1) >= 0).all(axis=1)
+
+    def _show(self, visible: np.ndarray) -> None:
+        for k in np.flatnonzero(visible != self._shown):
+            self._p.changeVisualShape(self._bodies[k], -1,
+                                      rgbaColor=[1, 1, 1, 1.0 if visible[k] else 0.0])
+        self._shown = visible
 
     def panorama(self, pose: Pose2D | None = None, views: int = 8) -> list[RGBD]:
         """``views`` frames at the pose (see ``panorama_poses``)."""
