@@ -11,6 +11,7 @@ import pytest
 import scans
 
 from pano_dataset.cli import main
+from pano_dataset.config import KINDS
 from pano_dataset.errors import PanoError
 from pano_dataset.navmap import NavMap
 from pano_dataset.pose import Pose2D
@@ -177,14 +178,16 @@ def test_tiny_build_on_a_scan(files, tmp_path):
     out = tmp_path / "out"
     assert main(["build", "--env", str(files["ply"]), "--name", "replica-room", "--preset",
                  "tiny", "--workers", "1", "--out", str(out), "--license", "CC-BY-4.0"]) == 0
-    for kind in ("panoramas", "trajectories"):
+    for kind in KINDS:  # every kind, as on the built-ins
         m = json.loads((out / f"replica-room-{kind}" / "pano" / "manifest.json").read_text())
+        card = (out / f"replica-room-{kind}" / "README.md").read_text()
+        assert card.startswith("---\nlicense: cc-by-4.0\n") and str(files["ply"]) in card
         src = m["scene_source"]
         assert src["path"] == str(files["ply"]) and src["format"] == "ply"
         assert src["license"] == "CC-BY-4.0" and src["files"] == {"mesh.ply": src["files"][
             "mesh.ply"]} and len(src["sha256"]) == 64
         assert m["scene_sha256"] == open_env(str(files["ply"])).sha256
-    assert m["counts"]["episodes"] == 8
+    assert m["counts"]["positives"] == 16  # the last kind: goal pairs
     assert main(["verify", str(out)]) == 0
 
 

@@ -8,6 +8,7 @@ import pytest
 import scans
 
 from pano_dataset.cli import main
+from pano_dataset.config import KINDS
 from pano_dataset.navmap import NavMap
 from pano_dataset.pose import Pose2D
 from pano_dataset.scenes import ImportOptions
@@ -94,11 +95,15 @@ def test_show_and_tiny_build_on_a_map(map_yaml, tmp_path, capsys):
     assert "ROS map, 140x100 cells of 0.05 m" in capsys.readouterr().out
     out = tmp_path / "out"
     assert main(["build", "--env", str(map_yaml), "--preset", "tiny", "--workers", "1",
-                 "--out", str(out), "--kind", "trajectories"]) == 0
-    m = json.loads((out / "map-trajectories" / "pano" / "manifest.json").read_text())
-    assert m["env"] == "map" and m["scene_source"]["format"] == "ros-map"
-    assert m["scene_source"]["path"] == str(map_yaml) and m["scene_source"]["license"] is None
-    assert m["counts"]["episodes"] == 8 and (out / "map-panoramas").is_dir()
+                 "--out", str(out)]) == 0
+    for kind in KINDS:  # every kind, as on the built-ins
+        m = json.loads((out / f"map-{kind}" / "pano" / "manifest.json").read_text())
+        assert m["env"] == "map" and m["scene_source"]["format"] == "ros-map"
+        assert m["scene_source"]["path"] == str(map_yaml) and m["scene_source"]["license"] is None
+        assert "license: unknown" in (out / f"map-{kind}" / "README.md").read_text()
+    assert json.loads((out / "map-trajectories" / "pano" / "manifest.json").read_text())[
+        "counts"]["episodes"] == 8
+    assert main(["verify", str(out)]) == 0
 
 
 def _error(capsys, path, *needles):
