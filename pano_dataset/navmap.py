@@ -23,6 +23,7 @@ from .scenes import SceneLike
 RESOLUTION = 0.01  # m per cell
 MARGIN = 0.02  # extra clearance (m) on top of the robot radius for a free cell
 _EIGHT = np.ones((3, 3), bool)
+SIGHT_BAND = 0.01  # metres above and below the camera height that block the line of sight
 
 
 @dataclass
@@ -36,6 +37,9 @@ class NavMap:
     resolution: float
     robot_radius: float
     margin: float
+    # bool (H, W): something stands at the camera's height (what blocks the line of sight);
+    # None: use ``blocked``
+    sight: np.ndarray | None = field(default=None, repr=False)
     _free_index: np.ndarray | None = field(default=None, repr=False)
     _costmaps: dict = field(default_factory=dict, repr=False)
 
@@ -66,7 +70,11 @@ class NavMap:
         nothing is in the robot's height band."""
         robot = robot or RobotConfig()
         occ = scene.occupancy(robot.ground_clearance, robot.height, resolution)
-        return cls.from_blocked(occ.solid, occ.origin, robot, resolution, margin)
+        navmap = cls.from_blocked(occ.solid, occ.origin, robot, resolution, margin)
+        eye = scene.occupancy(robot.camera_height - SIGHT_BAND, robot.camera_height + SIGHT_BAND,
+                              resolution)
+        navmap.sight = eye.blocked  # the same cells: both rasterizations cover the bounds
+        return navmap
 
     def require_room(self, where: str, robot: RobotConfig, least: float = 1.0) -> None:
         """Refuse a map where the robot fits in less than ``least`` m² (``where``: the env)."""
@@ -141,9 +149,11 @@ class NavMap:
         return cells is not None and bool(self.free[cells].all())
 
     def in_view(self, a: tuple[float, float], b: tuple[float, float]) -> bool:
-        """True when nothing in the robot's height band stands on the segment a-b."""
+        """True when a camera at ``a`` sees a camera at ``b``: nothing stands at the camera's
+        height on the segment (a table below it does not hide the view; a wall does)."""
         cells = self._segment_cells(a, b)
-        return cells is not None and not self.blocked[cells].any()
+        grid = self.blocked if self.sight is None else self.sight
+        return cells is not None and not grid[cells].any()
 
     def _segment_cells(self, a: tuple[float, float], b: tuple[float, float]):
         """The cells (rows, columns) a segment crosses, sampled every half cell; None when it

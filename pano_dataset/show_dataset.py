@@ -84,7 +84,7 @@ def _map(root: Path) -> tuple[np.ndarray, tuple[float, float, float, float]]:
 
 def _dot(n: int) -> float:
     """Marker area for ``n`` points: visible when few, not a blot when many."""
-    return float(np.clip(3000 / max(n, 1), 0.5, 12))
+    return float(np.clip(3000 / max(n, 1), 1.5, 12))
 
 
 def _goals(roots: dict[str, Path]):
@@ -132,9 +132,9 @@ def plot_map(env: str, roots: dict[str, Path], out: Path) -> Path:
         if goals is not None:
             for split, marker in (("train", "o"), ("test", "*")):
                 g = goals[goals["split"] == split]
-                ax.scatter(g["goal_x"], g["goal_y"], marker=marker, s=40 if marker == "*" else 14,
-                           color="black" if split == "train" else "tab:red", zorder=3,
-                           label=f"{split} goals ({len(g)})")
+                ax.scatter(g["goal_x"], g["goal_y"], marker=marker, s=70 if marker == "*" else 14,
+                           color="black" if split == "train" else "gold", edgecolors="black",
+                           linewidths=0.5, zorder=3, label=f"{split} goals ({len(g)})")
             if panel != "goal_pairs":
                 ax.legend(loc="upper right", fontsize=7)
         ax.set_xlabel("x (m)")
