@@ -62,6 +62,6 @@ def table(rows: list[dict]) -> str:
             f"| {Path(r['root']).name} | {kind} | {r['dataset_version'] or '-'} | "
             f"{r['episodes']:,} | {_split(r['splits'], 'train'):,} / "
             f"{_split(r['splits'], 'test'):,} | {r['frames']:,} | {r['resolution']}² | "
-            f"{r['raw_logs']} | {human_size(r['size_bytes'])} | "
+            f"{r['raw_logs']:,} | {human_size(r['size_bytes'])} | "
             f"{(r['config_sha256'] or '-')[:12]} |")
     return "\n".join(lines)

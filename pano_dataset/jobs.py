@@ -32,7 +32,6 @@ from .features import (
     trajectory_frame,
 )
 from .goals import Goal, sample_goals, split_counts
-from .manifest import file_sha256
 from .navmap import NavMap
 from .pairs import pair_episodes, sample_pairs
 from .pose import Pose2D
@@ -40,6 +39,7 @@ from .rawlog import RawLogWriter
 from .scenes import open_env
 from .shards import Shard, episode_shards, panorama_shards, plan_path, summary, write_record
 from .simulator import Action, Simulator, panorama_poses
+from .sizes import file_sha256
 from .writer import DataFile
 
 # seed streams: np.random.default_rng([seed, stream, ...])

@@ -19,16 +19,10 @@ if TYPE_CHECKING:  # annotations only: reading a manifest needs neither
     from .navmap import NavMap
     from .scenes.spec import Scene
 
+from .sizes import file_sha256
+
 MANIFEST = "pano/manifest.json"
 EPISODES = "pano/episodes.parquet"
-
-
-def file_sha256(path: Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
 
 
 def file_hashes(root: Path, known: dict[str, dict] | None = None,

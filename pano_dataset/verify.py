@@ -6,7 +6,8 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from .manifest import MANIFEST, file_sha256, read_manifest
+from .manifest import MANIFEST, read_manifest
+from .sizes import file_sha256
 
 
 def _files(root: Path, manifest: dict) -> list[str]:

@@ -12,6 +12,7 @@ from pathlib import Path
 
 from ..errors import PanoError
 from ..paths import cache_dir
+from ..sizes import file_sha256
 
 MESH_SUFFIXES = (".obj", ".glb", ".gltf", ".ply")
 MAP_SUFFIXES = (".yaml", ".yml")
@@ -81,14 +82,6 @@ def check_name(name: str) -> str:
         raise PanoError(f"invalid --name {name!r}: use letters, digits, '-', '_' or '.', "
                         "starting with a letter or digit")
     return name
-
-
-def file_sha256(path: Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
 
 
 def sources_sha256(files: list[Path], base: Path) -> tuple[str, dict[str, str]]:
