@@ -12,6 +12,7 @@ import contextlib
 import math
 import os
 import pkgutil
+import sys
 from dataclasses import dataclass
 from enum import IntEnum
 
@@ -25,6 +26,22 @@ from .robot import RobotConfig
 from .scenes import SceneLike
 from .scenes.mesh import export_obj
 from .scenes.spec import Scene
+
+
+@contextlib.contextmanager
+def _quiet_stdout():
+    """File descriptor 1 to /dev/null for a while: keeps what C libraries print off the user's
+    terminal (and out of stdout that a command's output is read from)."""
+    sys.stdout.flush()
+    saved = os.dup(1)
+    try:
+        with open(os.devnull, "wb") as null:
+            os.dup2(null.fileno(), 1)
+        yield
+    finally:
+        os.dup2(saved, 1)
+        os.close(saved)
+
 
 RENDERERS = ("auto", "tiny", "egl")
 NEAR, FAR = 0.02, 100.0  # clip planes (m); depth outside the robot's range reads 0
@@ -92,14 +109,15 @@ class Simulator:
 
     def __init__(self, scene: SceneLike, robot: RobotConfig | None = None, resolution: int = 128,
                  renderer: str = "auto") -> None:
-        import pybullet
-        from pybullet_utils.bullet_client import BulletClient
+        with _quiet_stdout():  # pybullet's C code prints its build time and "argv[0]="
+            import pybullet
+            from pybullet_utils.bullet_client import BulletClient
 
-        self.scene = scene
-        self.robot = robot or RobotConfig()
-        self.resolution = check_resolution(resolution)
-        self.renderer = resolve_renderer(renderer)
-        self._p = BulletClient(connection_mode=pybullet.DIRECT)
+            self.scene = scene
+            self.robot = robot or RobotConfig()
+            self.resolution = check_resolution(resolution)
+            self.renderer = resolve_renderer(renderer)
+            self._p = BulletClient(connection_mode=pybullet.DIRECT)
         p = self._p
         self._plugin = -1
         if self.renderer == "egl":
