@@ -89,13 +89,14 @@ class BuildConfig:
         if self.kind not in (*KINDS, "all"):
             raise PanoError(f"unknown kind {self.kind!r}; choose one of {', '.join(KINDS)} "
                             "or all")
-        if isinstance(self.views, bool) or not isinstance(self.views, int) or (
-                self.views < 2 * VIEWS_PER_EPISODE):
+        kinds = self.kinds()
+        if "autoencoder" in kinds and (isinstance(self.views, bool) or not isinstance(
+                self.views, int) or self.views < 2 * VIEWS_PER_EPISODE):
             raise PanoError(f"--views must be an integer >= {2 * VIEWS_PER_EPISODE} (two "
                             f"{VIEWS_PER_EPISODE}-view episodes: one train, one test), got "
                             f"{self.views!r}")
-        if isinstance(self.pairs, bool) or not isinstance(self.pairs, int) or (
-                self.pairs < self.goals):
+        if "goal_pairs" in kinds and (isinstance(self.pairs, bool) or not isinstance(
+                self.pairs, int) or self.pairs < self.goals):
             raise PanoError(f"--pairs must be an integer >= --goals ({self.goals}: every goal "
                             f"gets a positive and a negative), got {self.pairs!r}")
         if not _REPO_PREFIX.match(self.repo_prefix):
