@@ -88,7 +88,8 @@ def _load(manifest: dict) -> str:
     name = repo_id.split("/")[-1]  # the root's folder name
     code = ["from pathlib import Path", "",
             "from lerobot.datasets.lerobot_dataset import LeRobotDataset", "",
-            f'here = Path("{name}")  # this folder; the other kinds are its siblings',
+            f'here = Path("{name}")  # this folder, from its parent; the other kinds are '
+            "its siblings",
             f'ds = LeRobotDataset("{repo_id}", root=here)', "frame = ds[0]"]
     if "panoramas" in manifest:
         panoramas = manifest["panoramas"]["repo_id"]
@@ -139,7 +140,7 @@ def card_text(manifest: dict) -> str:
         "| |",
         "", "## Load it", "",
         "With [LeRobot](https://github.com/huggingface/lerobot) 0.4.4, offline (nothing in "
-        "this folder is executed: parquet, JSON, PNG, MCAP only):", "",
+        "this folder is executed: parquet, JSON, PNG, YAML, MCAP only):", "",
         "```python", _load(manifest), "```", "",
         "## Files", "",
         "- `meta/`, `data/`: the LeRobot v3.0 dataset (images as PNG inside the parquet)",
