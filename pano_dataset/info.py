@@ -12,13 +12,15 @@ from .sizes import dir_size, human_size
 
 def find_roots(path: Path) -> list[Path]:
     """``path`` itself if it is a dataset root (it has ``meta/info.json``), else the roots
-    directly inside it, sorted."""
+    directly inside it, sorted (hidden folders, such as a build's ``.<root>.partial`` staging
+    folder, are not roots)."""
     path = Path(path)
     if not path.exists():
         raise PanoError(f"{path}: no such file or folder")
     if (path / "meta" / "info.json").is_file():
         return [path]
-    roots = sorted(p for p in path.iterdir() if (p / "meta" / "info.json").is_file()) \
+    roots = sorted(p for p in path.iterdir()
+                   if not p.name.startswith(".") and (p / "meta" / "info.json").is_file()) \
         if path.is_dir() else []
     if not roots:
         raise PanoError(f"{path}: not a dataset root (no meta/info.json) and holds none")

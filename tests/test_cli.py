@@ -105,3 +105,12 @@ def test_show_needs_a_path_or_an_env(tmp_path):
         r = run("show", *args)
         assert r.returncode == 2 and "Traceback" not in r.stderr, r.stderr
         assert len([ln for ln in r.stderr.splitlines() if ln.strip()]) == 1
+
+
+def test_a_staging_folder_is_not_a_root(tiny_build, tmp_path, capsys):
+    import shutil
+
+    shutil.copytree(tiny_build["panoramas"], tmp_path / "house2-panoramas")
+    shutil.copytree(tiny_build["autoencoder"], tmp_path / ".house2-autoencoder.partial")
+    assert main(["info", str(tmp_path), "--json"]) == 0
+    assert [r["kind"] for r in json.loads(capsys.readouterr().out)] == ["panoramas"]
