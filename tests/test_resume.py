@@ -12,6 +12,7 @@ from pathlib import Path
 import pytest
 
 from pano_dataset.cli import main
+from pano_dataset.config import KINDS
 from pano_dataset.staging import locked
 
 ARGS = ["build", "--env", "house2", "--preset", "tiny", "--episodes", "40"]
@@ -84,9 +85,8 @@ def test_an_interrupted_build_resumes_and_equals_an_uninterrupted_one(tmp_path, 
     capsys.readouterr()
     assert main([*ARGS, "--out", str(tmp_path), "--workers", "1"]) == 0
     assert f"resuming from {len(finished)} finished shard(s)" in capsys.readouterr().out
-    assert content(tmp_path / "house2-trajectories") == content(
-        reference / "house2-trajectories")
-    assert content(tmp_path / "house2-panoramas") == content(reference / "house2-panoramas")
+    for kind in KINDS:  # every kind equals the uninterrupted build's
+        assert content(tmp_path / f"house2-{kind}") == content(reference / f"house2-{kind}")
     assert not staging.exists() and not list(tmp_path.glob(".*"))
 
 
