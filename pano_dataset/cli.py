@@ -88,14 +88,11 @@ def cmd_show(args: argparse.Namespace) -> int:
 
 
 def _show_dataset(path: Path, out: str | None) -> int:
-    from .info import find_roots
     from .show_dataset import show_dataset
 
-    roots = find_roots(path)  # a bad PATH fails here, before the default folder is named
-    folder = Path(out) if out else Path(f"{roots[0].name.rsplit('-', 1)[0]}-show")
-    if folder.suffix.lower() == ".png":
-        raise PanoError(f"--out must name a folder for a dataset PATH, got {folder}")
-    for written in show_dataset(path, folder):
+    if out and Path(out).suffix.lower() == ".png":
+        raise PanoError(f"--out must name a folder for a dataset PATH, got {out}")
+    for written in show_dataset(path, Path(out) if out else None):
         print(f"wrote {written}")
     return 0
 

@@ -67,18 +67,16 @@ def _depth(t: pa.Table) -> np.ndarray:
 
 
 def _map(root: Path) -> tuple[np.ndarray, tuple[float, float, float, float]]:
-    """The root's navigation map picture (ROS map_server PNG) and its extent in metres."""
-    import cv2
-    import yaml
+    """The root's navigation map picture and its extent in metres, read as every ROS
+    map_server map is (``scenes.rosmap``)."""
+    from .scenes.rosmap import classify, read_yaml
 
-    folder = root / "pano" / "scene"
-    spec = yaml.safe_load((folder / "navmap.yaml").read_text())
-    img = cv2.imread(str(folder / spec["image"]), cv2.IMREAD_GRAYSCALE)
-    if img is None:
-        raise PanoError(f"{folder / spec['image']}: unreadable map image")
-    res, (x0, y0, _) = float(spec["resolution"]), spec["origin"]
-    h, w = img.shape
-    picture = np.where(img[..., None] > 127, (245, 245, 240), (40, 40, 40)).astype(np.uint8)
+    path = root / "pano" / "scene" / "navmap.yaml"
+    fields = read_yaml(path)
+    free = classify(path, fields)[0][::-1]  # row 0 at the top, as imshow draws it
+    res, (x0, y0) = fields["resolution"], fields["origin"]
+    h, w = free.shape
+    picture = np.where(free[..., None], (245, 245, 240), (40, 40, 40)).astype(np.uint8)
     return picture, (x0, x0 + w * res, y0, y0 + h * res)
 
 
@@ -293,15 +291,16 @@ def _save(fig, path: Path) -> Path:
     return path
 
 
-def show_dataset(path: Path, out: Path) -> list[Path]:
+def show_dataset(path: Path, out: Path | None = None) -> list[Path]:
     """Every picture of every environment built under ``path`` (a root or a folder of
-    roots), written to ``out``."""
+    roots), written to ``out`` (default: ``<env>-show/``, the first env's name)."""
     by_env: dict[str, dict[str, Path]] = collections.defaultdict(dict)
     for root in find_roots(path):
         m = read_manifest(root)
         if m is None:
             raise PanoError(f"{root}: no pano/manifest.json: not a finished pano build")
         by_env[m["env"]][m["kind"]] = root
+    out = out or Path(f"{min(by_env)}-show")
     written = []
     for env, roots in sorted(by_env.items()):
         written.append(plot_map(env, roots, out))
