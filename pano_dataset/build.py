@@ -264,19 +264,20 @@ class _Kind:
     """One kind being built: its staging folder, finished shards, shards waiting to be
     submitted and in flight, its progress bar."""
 
-    def __init__(self, config: BuildConfig, plan: KindPlan, shards: list[Shard] | int,
-                 log) -> None:
+    def __init__(self, config: BuildConfig, plan: KindPlan, shards: int, log,
+                 fixed: list[Shard] | None = None) -> None:
+        """``fixed``: the kind's shards, known up front; None: the caller plans and submits
+        them (trajectories) until it clears ``submitting``."""
         from tqdm import tqdm
 
         self.plan = plan
-        self.shards = shards if isinstance(shards, int) else len(shards)
+        self.shards = shards
         self.staging, done = open_staging(plan.root, config.config_sha256(plan.kind))
         if done:
             log(f"{config.repo_id(plan.kind)}: resuming from {len(done)} finished shard(s)")
         self.done = done  # shard number -> its summary (episodes, frames, seconds)
-        self.pending = collections.deque(
-            () if isinstance(shards, int) else (s for s in shards if s.number not in self.done))
-        self.submitting = False  # trajectories: shards are still being planned and submitted
+        self.pending = collections.deque(s for s in fixed or () if s.number not in done)
+        self.submitting = fixed is None
         total = {"panoramas": config.goals, "trajectories": config.episodes,
                  "autoencoder": config.views, "goal_pairs": 2 * config.pairs}[plan.kind]
         self.unit = "ep" if plan.kind in ("panoramas", "trajectories") else "frames"
@@ -332,12 +333,12 @@ def _run(config: BuildConfig, plans: list[KindPlan], ex: Executor, log) -> list[
                                       for p in plans if p.action == "up to date"}
     todo = {p.kind: p for p in plans if p.action != "up to date"}
     window = 4 * config.workers
-    kinds = {kind: _Kind(config, plan, fixed_shards(config, kind), log)
-             for kind, plan in todo.items() if kind != "trajectories"}
+    kinds = {kind: _Kind(config, plan, len(shards), log, shards)
+             for kind, plan in todo.items() if kind != "trajectories"
+             for shards in [fixed_shards(config, kind)]}
     if "trajectories" in todo:
         ranges = goal_ranges("trajectories", config.goals)
         kinds["trajectories"] = traj = _Kind(config, todo["trajectories"], len(ranges), log)
-        traj.submitting = True
 
     def step() -> None:
         """Take in what finished, keep every window full, write every kind that is ready."""
