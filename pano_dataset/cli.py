@@ -14,7 +14,7 @@ from .errors import PanoError
 
 
 def _robot(path: str | None):
-    from .robot import RobotConfig
+    from .sim.robot import RobotConfig
 
     return RobotConfig.from_file(path) if path else RobotConfig()
 
@@ -65,7 +65,7 @@ def cmd_show(args: argparse.Namespace) -> int:
         raise PanoError("show needs either a dataset PATH or --env NAME (not both)")
     if args.path is not None:
         return _show_dataset(Path(args.path), args.out)
-    from .simulator import check_resolution, resolve_renderer
+    from .sim.simulator import check_resolution, resolve_renderer
 
     robot = _robot(args.robot)
     out = Path(args.out) if args.out else None
@@ -76,7 +76,7 @@ def cmd_show(args: argparse.Namespace) -> int:
     resolve_renderer(args.renderer)
     if args.views < 1:
         raise PanoError(f"--views must be at least 1, got {args.views}")
-    from .show import describe, show_env
+    from .read.show_env import describe, show_env
 
     for line in describe(scene):
         print(line)
@@ -88,7 +88,7 @@ def cmd_show(args: argparse.Namespace) -> int:
 
 
 def _show_dataset(path: Path, out: str | None) -> int:
-    from .show_dataset import show_dataset
+    from .read.show_dataset import show_dataset
 
     if out and Path(out).suffix.lower() == ".png":
         raise PanoError(f"--out must name a folder for a dataset PATH, got {out}")
@@ -101,9 +101,9 @@ def cmd_build(args: argparse.Namespace) -> int:
     import shlex
     import time
 
-    from .build import build, summary_lines
-    from .config import BuildConfig, default_workers, preset_values
-    from .simulator import resolve_renderer
+    from .build.config import BuildConfig, default_workers, preset_values
+    from .build.run import build, summary_lines
+    from .sim.simulator import resolve_renderer
 
     scene, name, options = _open_env(args)
     values = preset_values(args.preset, name)
@@ -131,8 +131,8 @@ def cmd_build(args: argparse.Namespace) -> int:
 
 
 def cmd_convert(args: argparse.Namespace) -> int:
-    from .config import _REPO_PREFIX
-    from .convert import convert
+    from .build.config import _REPO_PREFIX
+    from .read.convert import convert
 
     if not _REPO_PREFIX.match(args.repo_prefix):
         raise PanoError(f"invalid repo prefix {args.repo_prefix!r}")
@@ -143,7 +143,7 @@ def cmd_convert(args: argparse.Namespace) -> int:
 def cmd_info(args: argparse.Namespace) -> int:
     import json
 
-    from .info import describe, find_roots, table
+    from .read.info import describe, find_roots, table
 
     rows = [describe(root) for root in find_roots(Path(args.path))]
     print(json.dumps(rows, indent=2) if args.json else table(rows))
@@ -153,8 +153,8 @@ def cmd_info(args: argparse.Namespace) -> int:
 def cmd_verify(args: argparse.Namespace) -> int:
     import time
 
-    from .info import find_roots
-    from .verify import verify_root
+    from .read.info import find_roots
+    from .read.verify import verify_root
 
     failed = 0
     for root in find_roots(Path(args.path)):
@@ -184,7 +184,7 @@ def _env_arguments(p: argparse.ArgumentParser, required: bool) -> None:
 
 def build_parser() -> argparse.ArgumentParser:
     from . import __version__
-    from .config import KINDS
+    from .build.config import KINDS
 
     parser = argparse.ArgumentParser(
         prog="pano-dataset",

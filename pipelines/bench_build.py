@@ -28,15 +28,15 @@ from pathlib import Path
 
 import numpy as np
 
-from pano_dataset.build import build
-from pano_dataset.config import STARTS_PER_GOAL, BuildConfig, default_workers
-from pano_dataset.executor import LocalExecutor
-from pano_dataset.expert import execute
-from pano_dataset.features import ACTION_NAMES, FRAME_NS, png_bytes, trajectory_frame
-from pano_dataset.jobs import open_raw_log, plan_goal, world
-from pano_dataset.pose import Pose2D
+from pano_dataset.build.config import STARTS_PER_GOAL, BuildConfig, default_workers
+from pano_dataset.build.executor import LocalExecutor
+from pano_dataset.build.jobs import open_raw_log, plan_goal, world
+from pano_dataset.build.run import build
+from pano_dataset.expert.trajectories import execute
+from pano_dataset.format.features import ACTION_NAMES, FRAME_NS, png_bytes, trajectory_frame
+from pano_dataset.format.writer import DataFile
 from pano_dataset.scenes import BUILTIN, load_scene
-from pano_dataset.writer import DataFile
+from pano_dataset.sim.pose import Pose2D
 
 
 def config_for(env: str, goals: int, resolution: int, workers: int = 1, out=None,
@@ -115,8 +115,8 @@ def pair_sampling(env: str, goals: int, resolution: int, pairs: int) -> tuple[fl
     ``goals`` goals, in this process."""
     from collections import Counter
 
-    from pano_dataset.jobs import pairs_rng
-    from pano_dataset.pairs import sample_pairs
+    from pano_dataset.build.jobs import pairs_rng
+    from pano_dataset.expert.pairs import sample_pairs
 
     config = config_for(env, goals, resolution, pairs=pairs)
     _, navmap, sim, goal_set = world(config)

@@ -23,11 +23,11 @@ from pathlib import Path
 
 import numpy as np
 
-from pano_dataset.navmap import NavMap
-from pano_dataset.robot import RobotConfig
 from pano_dataset.scenes.imported import MAX_FACES, load_mesh
 from pano_dataset.scenes.sources import ImportOptions
-from pano_dataset.simulator import FAR, NEAR, Simulator
+from pano_dataset.sim.navmap import NavMap
+from pano_dataset.sim.robot import RobotConfig
+from pano_dataset.sim.simulator import FAR, NEAR, Simulator
 
 RESOLUTION = 128
 

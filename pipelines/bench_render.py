@@ -20,12 +20,12 @@ from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
 
-from pano_dataset.navmap import NavMap
-from pano_dataset.robot import RobotConfig
 from pano_dataset.scenes import BUILTIN, load_scene
 from pano_dataset.scenes.spec import Box, Room, Scene
 from pano_dataset.scenes.textures import Material
-from pano_dataset.simulator import Simulator
+from pano_dataset.sim.navmap import NavMap
+from pano_dataset.sim.robot import RobotConfig
+from pano_dataset.sim.simulator import Simulator
 
 RESOLUTIONS = (64, 128, 256)
 BARE = "bare-room"

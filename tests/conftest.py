@@ -31,14 +31,14 @@ def house2():
 
 @pytest.fixture(scope="session")
 def house2_map(house2):
-    from pano_dataset.navmap import NavMap
+    from pano_dataset.sim.navmap import NavMap
 
     return NavMap.from_scene(house2)
 
 
 @pytest.fixture(scope="session")
 def house2_sim(house2):
-    from pano_dataset.simulator import Simulator
+    from pano_dataset.sim.simulator import Simulator
 
     sim = Simulator(house2, resolution=64, renderer="tiny")
     yield sim
@@ -50,8 +50,8 @@ def tiny_build():
     """A tiny house2 build (every kind) at $HF_LEROBOT_HOME/pano/."""
     from pathlib import Path
 
+    from pano_dataset.build.config import KINDS
     from pano_dataset.cli import main
-    from pano_dataset.config import KINDS
 
     assert main(["build", "--env", "house2", "--preset", "tiny", "--workers", "2"]) == 0
     home = Path(os.environ["HF_LEROBOT_HOME"]) / "pano"

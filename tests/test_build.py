@@ -9,13 +9,13 @@ import numpy as np
 import pytest
 from helpers import episodes, frames_table, manifest
 
-from pano_dataset.build import estimate
+from pano_dataset.build.config import BuildConfig, preset_values
+from pano_dataset.build.executor import LocalExecutor
+from pano_dataset.build.run import estimate
 from pano_dataset.cli import main
-from pano_dataset.config import BuildConfig, preset_values
-from pano_dataset.executor import LocalExecutor
-from pano_dataset.pose import Pose2D
 from pano_dataset.scenes import load_scene
-from pano_dataset.simulator import Action, Simulator
+from pano_dataset.sim.pose import Pose2D
+from pano_dataset.sim.simulator import Action, Simulator
 
 TRAJ = "pano/house2-trajectories"
 PANO = "pano/house2-panoramas"
@@ -196,7 +196,7 @@ def test_a_robot_that_does_not_fit_is_refused(tmp_path):
 def test_a_build_without_the_free_disk_refuses_to_start(tmp_path, monkeypatch):
     import shutil as shutil_module
 
-    from pano_dataset import build as build_module
+    from pano_dataset.build import run as build_module
 
     real = shutil_module.disk_usage
     monkeypatch.setattr(build_module.shutil, "disk_usage",
@@ -212,7 +212,7 @@ def test_a_build_without_the_free_disk_refuses_to_start(tmp_path, monkeypatch):
 def test_raw_logs_beside_the_datasets_match_them_exactly(tiny_build):
     from mcap.reader import make_reader
 
-    from pano_dataset.rawlog import read_frames
+    from pano_dataset.format.rawlog import read_frames
 
     traj = tiny_build["trajectories"]
     m = manifest(traj)
@@ -267,7 +267,7 @@ def test_one_kind_builds_alone_with_what_it_refers_to(tiny_build, tmp_path, kind
 
 
 def test_a_goal_plan_survives_its_file_exactly(tmp_path):
-    from pano_dataset.jobs import GoalPlan, plan_goal, world
+    from pano_dataset.build.jobs import GoalPlan, plan_goal, world
 
     config = BuildConfig(env="house2", scene_sha256=load_scene("house2").sha256,
                          **preset_values("tiny", "house2"))

@@ -3,12 +3,12 @@ import math
 import numpy as np
 import pytest
 
-from pano_dataset.discretizer import discretize
-from pano_dataset.navmap import NavMap
-from pano_dataset.planner import GoalPlanner, resample
-from pano_dataset.pose import Pose2D
-from pano_dataset.robot import RobotConfig
-from pano_dataset.simulator import Action
+from pano_dataset.expert.discretizer import discretize
+from pano_dataset.expert.planner import GoalPlanner, resample
+from pano_dataset.sim.navmap import NavMap
+from pano_dataset.sim.pose import Pose2D
+from pano_dataset.sim.robot import RobotConfig
+from pano_dataset.sim.simulator import Action
 
 ROBOT = RobotConfig()
 

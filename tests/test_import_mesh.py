@@ -10,15 +10,15 @@ import numpy as np
 import pytest
 import scans
 
+from pano_dataset.build.config import KINDS
 from pano_dataset.cli import main
-from pano_dataset.config import KINDS
 from pano_dataset.errors import PanoError
-from pano_dataset.navmap import NavMap
-from pano_dataset.pose import Pose2D
 from pano_dataset.scenes import ImportOptions, open_env
 from pano_dataset.scenes import imported as imp
 from pano_dataset.scenes.imported import load_mesh
-from pano_dataset.simulator import Simulator
+from pano_dataset.sim.navmap import NavMap
+from pano_dataset.sim.pose import Pose2D
+from pano_dataset.sim.simulator import Simulator
 
 
 @pytest.fixture(scope="module")

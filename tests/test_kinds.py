@@ -8,12 +8,18 @@ import numpy as np
 import pytest
 from helpers import episodes, frames_table, manifest
 
-from pano_dataset.config import PAIR_SAMPLING, BuildConfig
-from pano_dataset.features import PAIR_KINDS
-from pano_dataset.navmap import NavMap
-from pano_dataset.pairs import EASY_NEGATIVE, HARD_NEGATIVE, POSITIVE, pair_episodes, sample_pairs
-from pano_dataset.pose import Pose2D
-from pano_dataset.shards import EPISODES_PER_SHARD, episode_shards
+from pano_dataset.build.config import PAIR_SAMPLING, BuildConfig
+from pano_dataset.build.shards import EPISODES_PER_SHARD, episode_shards
+from pano_dataset.expert.pairs import (
+    EASY_NEGATIVE,
+    HARD_NEGATIVE,
+    POSITIVE,
+    pair_episodes,
+    sample_pairs,
+)
+from pano_dataset.format.features import PAIR_KINDS
+from pano_dataset.sim.navmap import NavMap
+from pano_dataset.sim.pose import Pose2D
 
 
 def _column(table, name):

@@ -3,9 +3,9 @@ import math
 import numpy as np
 import pytest
 
-from pano_dataset.navmap import NavMap
-from pano_dataset.pose import Pose2D
-from pano_dataset.robot import RobotConfig
+from pano_dataset.sim.navmap import NavMap
+from pano_dataset.sim.pose import Pose2D
+from pano_dataset.sim.robot import RobotConfig
 
 SMALL = RobotConfig(base_diameter=0.2, height=0.5, camera_height=0.4)
 

@@ -7,9 +7,9 @@ import textwrap
 import numpy as np
 import pytest
 
-from pano_dataset.pose import Pose2D
-from pano_dataset.rawlog import TOPICS, RawLogWriter, read_frames
-from pano_dataset.simulator import Action
+from pano_dataset.format.rawlog import TOPICS, RawLogWriter, read_frames
+from pano_dataset.sim.pose import Pose2D
+from pano_dataset.sim.simulator import Action
 
 NAMES = ["forward", "left", "right", "stop"]
 
@@ -87,8 +87,8 @@ def test_a_killed_writer_leaves_only_a_partial_file(tmp_path):
     path = tmp_path / "killed.mcap"
     code = textwrap.dedent(f"""
         import os, numpy as np
-        from pano_dataset.pose import Pose2D
-        from pano_dataset.rawlog import RawLogWriter
+        from pano_dataset.sim.pose import Pose2D
+        from pano_dataset.format.rawlog import RawLogWriter
         log = RawLogWriter({str(path)!r}, {{}}, resolution=32)
         for k in range(50):
             log.write_frame(k, Pose2D(0, 0, 0), np.zeros((32, 32, 3), np.uint8),

@@ -11,9 +11,9 @@ from pathlib import Path
 
 import pytest
 
+from pano_dataset.build.config import KINDS
+from pano_dataset.build.staging import locked
 from pano_dataset.cli import main
-from pano_dataset.config import KINDS
-from pano_dataset.staging import locked
 
 ARGS = ["build", "--env", "house2", "--preset", "tiny", "--episodes", "40"]
 

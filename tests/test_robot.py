@@ -3,7 +3,7 @@ import json
 import pytest
 
 from pano_dataset.errors import PanoError
-from pano_dataset.robot import RobotConfig
+from pano_dataset.sim.robot import RobotConfig
 
 
 def test_defaults_are_fetch_like():

@@ -7,13 +7,13 @@ import numpy as np
 import pytest
 import scans
 
+from pano_dataset.build.config import KINDS
 from pano_dataset.cli import main
-from pano_dataset.config import KINDS
-from pano_dataset.navmap import NavMap
-from pano_dataset.pose import Pose2D
 from pano_dataset.scenes import ImportOptions
 from pano_dataset.scenes.rosmap import classify, load_rosmap, read_yaml
-from pano_dataset.simulator import Simulator
+from pano_dataset.sim.navmap import NavMap
+from pano_dataset.sim.pose import Pose2D
+from pano_dataset.sim.simulator import Simulator
 
 # scans.ros_map: 7 m x 5 m at 5 cm, origin (-1, -2); inner wall at x = 2.4..2.6 with a door
 # at y = -0.2..1.0; unknown corner x = 4.5..5.8, y = 1.5..2.8; occupied box x 0..0.5, y -1..-0.5

@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 
 from pano_dataset.errors import PanoError
-from pano_dataset.navmap import NavMap
 from pano_dataset.scenes import BUILTIN, load_scene
 from pano_dataset.scenes.procedural import WALL_T, generate
+from pano_dataset.sim.navmap import NavMap
 
 PAPER = {"house2": (66, 6), "house1": (89, 10), "house17": (220, 14), "area2": (1031, 31),
          "area1": (786, 40)}

@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 
 from pano_dataset.errors import PanoError
-from pano_dataset.pose import Pose2D
-from pano_dataset.simulator import Action, Simulator
+from pano_dataset.sim.pose import Pose2D
+from pano_dataset.sim.simulator import Action, Simulator
 
 
 def _room_centre(scene, k=0):

@@ -7,9 +7,9 @@ import pyarrow.parquet as pq
 import pytest
 import torch
 
-from pano_dataset.features import features, frame, trajectory_frame
-from pano_dataset.pose import Pose2D
-from pano_dataset.writer import DataFile, write_dataset, write_meta
+from pano_dataset.format.features import features, frame, trajectory_frame
+from pano_dataset.format.writer import DataFile, write_dataset, write_meta
+from pano_dataset.sim.pose import Pose2D
 
 RES = 32
 

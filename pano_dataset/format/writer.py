@@ -204,7 +204,7 @@ class DataFile:
         return pa.Table.from_arrays(arrays, schema=self.schema)
 
     def close(self) -> dict:
-        from .sizes import file_sha256
+        from ..sizes import file_sha256
 
         self._writer.close()
         os.replace(self.partial, self.path)

@@ -6,9 +6,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .errors import PanoError
-from .navmap import NavMap
-from .pose import Pose2D
+from ..errors import PanoError
+from ..sim.navmap import NavMap
+from ..sim.pose import Pose2D
 
 TEST_FRACTION = 0.2  # the paper's 80/20
 

@@ -15,10 +15,10 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy import ndimage
 
-from .errors import PanoError
+from ..errors import PanoError
+from ..scenes import SceneLike
 from .pose import Pose2D
 from .robot import RobotConfig
-from .scenes import SceneLike
 
 RESOLUTION = 0.01  # m per cell
 MARGIN = 0.02  # extra clearance (m) on top of the robot radius for a free cell

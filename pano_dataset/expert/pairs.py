@@ -16,11 +16,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .config import PAIR_SAMPLING, BuildConfig
-from .errors import PanoError
-from .features import PAIR_KINDS
-from .navmap import NavMap
-from .pose import Pose2D
+from ..build.config import PAIR_SAMPLING, BuildConfig
+from ..errors import PanoError
+from ..format.features import PAIR_KINDS
+from ..sim.navmap import NavMap
+from ..sim.pose import Pose2D
 
 POSITIVE, HARD_NEGATIVE, EASY_NEGATIVE = range(len(PAIR_KINDS))  # ``pair.kind`` values
 _BATCH = 64  # candidates drawn at a time

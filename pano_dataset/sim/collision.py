@@ -11,8 +11,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..scenes.spec import Occupancy
 from .robot import RobotConfig
-from .scenes.spec import Occupancy
 
 COLLISION_KINDS = ("wall", "lintel", "furniture", "picture")
 

@@ -21,7 +21,7 @@ import os
 import shutil
 from pathlib import Path
 
-from .errors import PanoError
+from ..errors import PanoError
 from .shards import PLANS, RECORDS, finished_shards
 
 BUILD = "pano/build.json"  # in a staging folder: the config it is being built for

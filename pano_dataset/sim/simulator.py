@@ -18,14 +18,14 @@ from enum import IntEnum
 
 import numpy as np
 
+from ..errors import PanoError
+from ..scenes import SceneLike
+from ..scenes.mesh import export_obj
+from ..scenes.spec import Scene
 from .collision import COLLISION_KINDS, BoxCollider, GridCollider
-from .errors import PanoError
 from .navmap import RESOLUTION as GRID_RESOLUTION  # mesh scans collide with the map's grid
 from .pose import Pose2D
 from .robot import RobotConfig
-from .scenes import SceneLike
-from .scenes.mesh import export_obj
-from .scenes.spec import Scene
 
 
 @contextlib.contextmanager

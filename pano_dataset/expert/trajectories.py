@@ -8,13 +8,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..errors import PanoError
+from ..sim.navmap import NavMap
+from ..sim.pose import Pose2D
+from ..sim.simulator import Action, Simulator
 from .discretizer import DiscretizeError, discretize
-from .errors import PanoError
 from .goals import Goal
-from .navmap import NavMap
 from .planner import GoalPlanner
-from .pose import Pose2D
-from .simulator import Action, Simulator
 
 END_TOLERANCE = 0.1  # metres: an executed trajectory must end this close to its goal
 MIN_START_DISTANCE = 1.0  # metres (straight line) between a start and its goal

@@ -9,11 +9,11 @@ from pathlib import Path
 
 import numpy as np
 
-from .navmap import NavMap
-from .pose import Pose2D
-from .robot import RobotConfig
-from .scenes import SceneLike
-from .simulator import Simulator
+from ..scenes import SceneLike
+from ..sim.navmap import NavMap
+from ..sim.pose import Pose2D
+from ..sim.robot import RobotConfig
+from ..sim.simulator import Simulator
 
 
 def describe(scene: SceneLike) -> list[str]:

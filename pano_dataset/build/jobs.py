@@ -19,9 +19,9 @@ from pathlib import Path
 import numpy as np
 
 from .config import PLANNER, VIEW_TEST_FRACTION, BuildConfig
-from .errors import PanoError
-from .expert import Trajectory, expert_trajectories
-from .features import (
+from ..errors import PanoError
+from ..expert.trajectories import Trajectory, expert_trajectories
+from ..format.features import (
     ACTION_NAMES,
     FRAME_NS,
     PAIR_KINDS,
@@ -31,16 +31,16 @@ from .features import (
     png_bytes,
     trajectory_frame,
 )
-from .goals import Goal, sample_goals, split_counts
-from .navmap import NavMap
-from .pairs import pair_episodes, sample_pairs
-from .pose import Pose2D
-from .rawlog import RawLogWriter
-from .scenes import open_env
+from ..expert.goals import Goal, sample_goals, split_counts
+from ..sim.navmap import NavMap
+from ..expert.pairs import pair_episodes, sample_pairs
+from ..sim.pose import Pose2D
+from ..format.rawlog import RawLogWriter
+from ..scenes import open_env
 from .shards import Shard, episode_shards, panorama_shards, plan_path, summary, write_record
-from .simulator import Action, Simulator, panorama_poses
-from .sizes import file_sha256
-from .writer import DataFile
+from ..sim.simulator import Action, Simulator, panorama_poses
+from ..sizes import file_sha256
+from ..format.writer import DataFile
 
 # seed streams: np.random.default_rng([seed, stream, ...])
 _STREAM_GOALS, _STREAM_STARTS, _STREAM_VIEWS, _STREAM_PAIRS = 1, 2, 3, 4
@@ -172,7 +172,7 @@ def plan_goal(config: BuildConfig, g: int, staging: Path | None = None) -> GoalP
 
 def raw_metadata(config: BuildConfig) -> dict[str, dict[str, str]]:
     """MCAP metadata every raw log of this build carries."""
-    from . import __version__
+    from .. import __version__
 
     return {"pano": {"env": config.env, "seed": str(config.seed), "generator": __version__,
                      "scene_sha256": config.scene_sha256, "resolution": str(config.resolution),

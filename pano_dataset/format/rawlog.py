@@ -16,8 +16,8 @@ from pathlib import Path
 
 import numpy as np
 
+from ..sim.pose import Pose2D
 from .features import ACTION_NAMES, PAIR_KINDS, png_bytes
-from .pose import Pose2D
 
 TOPICS = {
     "rgb": "/camera/rgb", "depth": "/camera/depth", "calibration": "/camera/calibration",

@@ -13,10 +13,10 @@ import struct
 from dataclasses import dataclass
 from pathlib import Path
 
-from .errors import PanoError
-from .features import ACTION_NAMES, trajectory_frame
-from .pose import Pose2D
-from .rawlog import TOPICS
+from ..errors import PanoError
+from ..format.features import ACTION_NAMES, trajectory_frame
+from ..format.rawlog import TOPICS
+from ..sim.pose import Pose2D
 
 REQUIRED = ("rgb", "depth", "pose", "action")
 
@@ -57,7 +57,7 @@ def read_episode(path: Path, with_frames: bool = True) -> Episode:
     from mcap.reader import make_reader
     from mcap_protobuf.decoder import DecoderFactory
 
-    from .rawlog import read_frames
+    from ..format.rawlog import read_frames
 
     try:
         with open(path, "rb") as f:
@@ -100,7 +100,7 @@ def read_episode(path: Path, with_frames: bool = True) -> Episode:
 def convert(raw_dir: Path, out: Path, repo_prefix: str = "pano", name: str | None = None,
             log=print) -> Path:
     """Rebuild ``<env>-trajectories`` under ``out`` from the ``*.mcap`` files of ``raw_dir``."""
-    from .writer import write_dataset
+    from ..format.writer import write_dataset
 
     raw_dir = Path(raw_dir)
     if not raw_dir.is_dir():

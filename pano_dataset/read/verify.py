@@ -6,8 +6,8 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from .manifest import MANIFEST, read_manifest
-from .sizes import file_sha256
+from ..format.manifest import MANIFEST, read_manifest
+from ..sizes import file_sha256
 
 
 def _files(root: Path, manifest: dict) -> list[str]:

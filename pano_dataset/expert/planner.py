@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .navmap import NavMap
+from ..sim.navmap import NavMap
 
 WAYPOINT_SPACING = 0.01  # metres between expert waypoints
 

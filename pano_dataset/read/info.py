@@ -5,9 +5,9 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from .errors import PanoError
-from .manifest import read_manifest
-from .sizes import dir_size, human_size
+from ..errors import PanoError
+from ..format.manifest import read_manifest
+from ..sizes import dir_size, human_size
 
 
 def find_roots(path: Path) -> list[Path]:

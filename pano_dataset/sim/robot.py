@@ -7,7 +7,7 @@ import math
 from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 
-from .errors import PanoError
+from ..errors import PanoError
 
 
 @dataclass(frozen=True)

@@ -17,10 +17,10 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from .errors import PanoError
-from .features import PAIR_KINDS
+from ..errors import PanoError
+from ..format.features import PAIR_KINDS
+from ..format.manifest import EPISODES, read_manifest
 from .info import describe, find_roots, table
-from .manifest import EPISODES, read_manifest
 
 SPLIT_COLOURS = {"train": "tab:blue", "test": "tab:orange"}
 PAIR_COLOURS = {"positive": "tab:green", "hard_negative": "tab:red", "easy_negative": "0.45"}
@@ -69,7 +69,7 @@ def _depth(t: pa.Table) -> np.ndarray:
 def _map(root: Path) -> tuple[np.ndarray, tuple[float, float, float, float]]:
     """The root's navigation map picture and its extent in metres, read as every ROS
     map_server map is (``scenes.rosmap``)."""
-    from .scenes.rosmap import classify, read_yaml
+    from ..scenes.rosmap import classify, read_yaml
 
     path = root / "pano" / "scene" / "navmap.yaml"
     fields = read_yaml(path)

@@ -16,10 +16,10 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 if TYPE_CHECKING:  # annotations only: reading a manifest needs neither
-    from .navmap import NavMap
-    from .scenes.spec import Scene
+    from ..scenes.spec import Scene
+    from ..sim.navmap import NavMap
 
-from .sizes import file_sha256
+from ..sizes import file_sha256
 
 MANIFEST = "pano/manifest.json"
 EPISODES = "pano/episodes.parquet"

@@ -9,11 +9,11 @@ import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from . import __version__
-from .errors import PanoError
-from .goals import split_counts
-from .robot import RobotConfig
-from .scenes.sources import ImportOptions
+from .. import __version__
+from ..errors import PanoError
+from ..expert.goals import split_counts
+from ..sim.robot import RobotConfig
+from ..scenes.sources import ImportOptions
 
 # SemVer of each kind of dataset pano writes; what a bump means: docs/dataset-format.md
 DATASET_VERSIONS = {"panoramas": "1.1.0", "trajectories": "1.1.0", "autoencoder": "1.0.0",
