@@ -131,10 +131,10 @@ def cmd_build(args: argparse.Namespace) -> int:
 
 
 def cmd_convert(args: argparse.Namespace) -> int:
-    from .build.config import _REPO_PREFIX
+    from .build.config import REPO_PREFIX
     from .read.convert import convert
 
-    if not _REPO_PREFIX.match(args.repo_prefix):
+    if not REPO_PREFIX.match(args.repo_prefix):
         raise PanoError(f"invalid repo prefix {args.repo_prefix!r}")
     convert(Path(args.raw_dir), Path(args.out), args.repo_prefix, args.name)
     return 0
@@ -184,7 +184,6 @@ def _env_arguments(p: argparse.ArgumentParser, required: bool) -> None:
 
 def build_parser() -> argparse.ArgumentParser:
     from . import __version__
-    from .build.config import KINDS
 
     parser = argparse.ArgumentParser(
         prog="pano-dataset",
@@ -222,10 +221,10 @@ def build_parser() -> argparse.ArgumentParser:
     _env_arguments(p, required=True)
     p.add_argument("--license", help="licence of an imported scan or map, recorded in the "
                    "manifest and the dataset card beside its path and hash")
-    p.add_argument("--kind", default="all", choices=["all", *KINDS],
-                   help="what to build (default: every kind; trajectories and goal_pairs also "
-                   "build the panoramas they refer to)")
-    p.add_argument("--preset", default="default", choices=["tiny", "default", "paper"],
+    p.add_argument("--kind", default="all",
+                   help="what to build: all (the default) or one dataset kind, with the kinds "
+                   "it refers to (docs/dataset-format.md lists them)")
+    p.add_argument("--preset", default="default",
                    help="counts and resolution: tiny (tests), default (a 2-core machine), "
                    "paper (the paper's counts)")
     p.add_argument("--goals", type=int, help="goal locations (80/20 train/test split by goal)")

@@ -1,19 +1,9 @@
-"""Files on disk: their sha256, a folder's size, and sizes as people read them (what build,
-info and the CLI print)."""
+"""Sizes on disk: a folder's, and sizes as people read them (what build, info and the CLI
+print)."""
 
 from __future__ import annotations
 
-import hashlib
 from pathlib import Path
-
-
-def file_sha256(path: Path) -> str:
-    """The sha256 of a file's bytes, read 1 MiB at a time."""
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
 
 
 def dir_size(root: Path) -> int:

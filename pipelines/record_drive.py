@@ -19,8 +19,9 @@ from pano_dataset.format.features import ACTION_NAMES, FRAME_NS
 from pano_dataset.format.rawlog import RawLogWriter
 from pano_dataset.read.convert import convert
 from pano_dataset.scenes import load_scene
+from pano_dataset.sim.actions import Action
 from pano_dataset.sim.navmap import NavMap
-from pano_dataset.sim.simulator import Action, Simulator
+from pano_dataset.sim.simulator import Simulator
 
 
 def record(out: Path, steps: int = 60, resolution: int = 64) -> Path:

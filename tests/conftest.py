@@ -50,7 +50,7 @@ def tiny_build():
     """A tiny house2 build (every kind) at $HF_LEROBOT_HOME/pano/."""
     from pathlib import Path
 
-    from pano_dataset.build.config import KINDS
+    from pano_dataset.build.kinds import KINDS
     from pano_dataset.cli import main
 
     assert main(["build", "--env", "house2", "--preset", "tiny", "--workers", "2"]) == 0

@@ -10,12 +10,14 @@ import pytest
 from helpers import episodes, frames_table, manifest
 
 from pano_dataset.build.config import BuildConfig, preset_values
+from pano_dataset.build.estimate import estimate
 from pano_dataset.build.executor import LocalExecutor
-from pano_dataset.build.run import estimate
+from pano_dataset.build.kinds import kinds_for
 from pano_dataset.cli import main
 from pano_dataset.scenes import load_scene
+from pano_dataset.sim.actions import Action
 from pano_dataset.sim.pose import Pose2D
-from pano_dataset.sim.simulator import Action, Simulator
+from pano_dataset.sim.simulator import Simulator
 
 TRAJ = "pano/house2-trajectories"
 PANO = "pano/house2-panoramas"
@@ -138,7 +140,7 @@ def test_dry_run_estimate_is_close_to_the_real_size(tiny_build, capsys):
     config = BuildConfig(env="house2", scene_sha256=scene.sha256, workers=2,
                          **preset_values("tiny", "house2"))
     with LocalExecutor(2) as ex:
-        est = estimate(config, ex, config.kinds())
+        est = estimate(config, ex, kinds_for(config))
     for kind, root in tiny_build.items():
         real = sum(p.stat().st_size for p in root.rglob("*") if p.is_file())
         assert abs(est.bytes[kind] - real) <= 0.3 * real, (kind, est.bytes[kind], real)
@@ -152,12 +154,14 @@ def test_dry_run_estimate_is_close_to_the_real_size(tiny_build, capsys):
 @pytest.mark.parametrize("extra,message", [
     (["--goals", "1"], "--goals must be an integer >= 2"),
     (["--episodes", "0"], "--episodes must be an integer >= 1"),
-    (["--resolution", "8"], "--resolution must be an integer >= 16"),
-    (["--resolution", "5000"], "--resolution must be at most 1024"),
+    (["--resolution", "8"], "--resolution must be an integer in [16, 1024]"),
+    (["--resolution", "5000"], "--resolution must be an integer in [16, 1024]"),
     (["--seed", "-1"], "--seed must be an integer"),
     (["--repo-prefix", "a/b"], "invalid repo prefix"),
     (["--workers", "0"], "--workers must be a positive integer"),
-    (["--kind", "maps"], "invalid choice: 'maps'"),
+    (["--kind", "maps"], "unknown kind 'maps'; choose one of panoramas, trajectories, "
+                         "autoencoder, goal_pairs or all"),
+    (["--preset", "huge"], "unknown preset 'huge'; choose one of tiny, default, paper"),
     (["--views", "150"], "--views must be an integer >= 200"),
     (["--pairs", "3"], "--pairs must be an integer >= --goals (4"),
     (["--env", "house9"], "unknown env 'house9'"),
@@ -196,10 +200,11 @@ def test_a_robot_that_does_not_fit_is_refused(tmp_path):
 def test_a_build_without_the_free_disk_refuses_to_start(tmp_path, monkeypatch):
     import shutil as shutil_module
 
+    from pano_dataset.build import estimate as estimate_module
     from pano_dataset.build import run as build_module
 
     real = shutil_module.disk_usage
-    monkeypatch.setattr(build_module.shutil, "disk_usage",
+    monkeypatch.setattr(estimate_module.shutil, "disk_usage",
                         lambda p: real(p)._replace(free=1_000_000))
     scene = load_scene("house2")
     config = BuildConfig(env="house2", scene_sha256=scene.sha256, out=tmp_path, workers=1,
@@ -267,13 +272,14 @@ def test_one_kind_builds_alone_with_what_it_refers_to(tiny_build, tmp_path, kind
 
 
 def test_a_goal_plan_survives_its_file_exactly(tmp_path):
-    from pano_dataset.build.jobs import GoalPlan, plan_goal, world
+    from pano_dataset.build.kinds.trajectories import GoalPlan, plan_goal
+    from pano_dataset.build.world import world
 
     config = BuildConfig(env="house2", scene_sha256=load_scene("house2").sha256,
                          **preset_values("tiny", "house2"))
     plan = plan_goal(config, 1)
     plan.save(tmp_path / "p.npz")
-    back = GoalPlan.load(tmp_path / "p.npz", world(config)[3][1])
+    back = GoalPlan.load(tmp_path / "p.npz", world(config).goals[1])
     assert back.rejections == plan.rejections and back.goal == plan.goal
     assert len(back.trajectories) == len(plan.trajectories) == 2
     for a, b in zip(back.trajectories, plan.trajectories, strict=True):

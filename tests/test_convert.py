@@ -8,7 +8,7 @@ import pyarrow.parquet as pq
 import pytest
 
 from pano_dataset.cli import main
-from pano_dataset.format.manifest import hash_table
+from pano_dataset.hashing import hash_table
 
 
 def data_hash(root):

@@ -5,10 +5,10 @@ import pytest
 
 from pano_dataset.expert.discretizer import discretize
 from pano_dataset.expert.planner import GoalPlanner, resample
+from pano_dataset.sim.actions import Action
 from pano_dataset.sim.navmap import NavMap
 from pano_dataset.sim.pose import Pose2D
 from pano_dataset.sim.robot import RobotConfig
-from pano_dataset.sim.simulator import Action
 
 ROBOT = RobotConfig()
 

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 import scans
 
-from pano_dataset.build.config import KINDS
+from pano_dataset.build.kinds import KINDS
 from pano_dataset.cli import main
 from pano_dataset.errors import PanoError
 from pano_dataset.scenes import ImportOptions, open_env

@@ -8,16 +8,17 @@ import numpy as np
 import pytest
 from helpers import episodes, frames_table, manifest
 
-from pano_dataset.build.config import PAIR_SAMPLING, BuildConfig
-from pano_dataset.build.shards import EPISODES_PER_SHARD, episode_shards
+from pano_dataset.build.config import BuildConfig
+from pano_dataset.build.kinds import get_kind
+from pano_dataset.build.shards import EPISODES_PER_SHARD
 from pano_dataset.expert.pairs import (
     EASY_NEGATIVE,
     HARD_NEGATIVE,
+    PAIR_KINDS,
+    PAIR_SAMPLING,
     POSITIVE,
-    pair_episodes,
     sample_pairs,
 )
-from pano_dataset.format.features import PAIR_KINDS
 from pano_dataset.sim.navmap import NavMap
 from pano_dataset.sim.pose import Pose2D
 
@@ -40,17 +41,17 @@ def test_pair_labels_hold_on_the_stored_poses(pairs, house2_map, house2_sim):
     d = np.hypot(*(pairs["observation.state"][:, :2] - pairs["goal.pose"][:, :2]).T)
     kind, label = pairs["pair.kind"][:, 0], pairs["label"][:, 0]
     assert (label == (kind == POSITIVE)).all()
-    assert (d[kind == POSITIVE] <= PAIR_SAMPLING["positive_radius"]).all()
-    assert (d[kind != POSITIVE] >= PAIR_SAMPLING["negative_min"]).all()
+    assert (d[kind == POSITIVE] <= PAIR_SAMPLING.positive_radius).all()
+    assert (d[kind != POSITIVE] >= PAIR_SAMPLING.negative_min).all()
     hard = kind == HARD_NEGATIVE
-    assert (d[hard] <= PAIR_SAMPLING["hard_max"]).all()
+    assert (d[hard] <= PAIR_SAMPLING.hard_max).all()
     for (x, y, yaw), (gx, gy, _), k, dist in zip(pairs["observation.state"], pairs["goal.pose"],
                                                  kind, d, strict=True):
         in_sight = house2_map.in_view((x, y), (gx, gy))
         if k == HARD_NEGATIVE:
             assert in_sight
         if k == EASY_NEGATIVE:
-            assert not (dist <= PAIR_SAMPLING["hard_max"] and in_sight)
+            assert not (dist <= PAIR_SAMPLING.hard_max and in_sight)
         assert house2_map.is_free(x, y) and not house2_sim.collides(Pose2D(x, y, yaw))
     counts = Counter(kind)  # --pairs 16: 16 positives, 16 negatives, half of them hard
     assert counts[POSITIVE] == 16 and counts[HARD_NEGATIVE] + counts[EASY_NEGATIVE] == 16
@@ -116,19 +117,20 @@ def test_raw_logs_of_pairs_carry_the_labels(tiny_build, pairs):
 
 def test_layout_cuts_goals_into_episodes_and_shards_into_1000_frames():
     config = BuildConfig(env="house2", scene_sha256="x", goals=3, pairs=301, views=1050)
-    layout = pair_episodes(config)  # goals get 101, 100, 100 pairs per class
+    pairs = get_kind("goal_pairs")
+    layout = pairs.episodes(config)  # goals get 101, 100, 100 pairs per class
     assert [(g, a, b) for g, a, b in layout if g == 0] == [(0, 0, 100), (0, 100, 200),
                                                           (0, 200, 202)]
     assert sum(b - a for _, a, b in layout) == 2 * 301
     lengths = [b - a for _, a, b in layout]
-    shards = episode_shards("goal_pairs", lengths, [g for g, _, _ in layout])
+    shards = pairs.layout(config)
     index = 0
     for s in shards:
         frames = sum(lengths[e] for e in s.episodes)
         assert frames <= 1000 and len(s.episodes) <= EPISODES_PER_SHARD
         assert s.first_index == index and set(s.goals) == {layout[e][0] for e in s.episodes}
         index += frames
-    assert config.view_episodes() == [100] * 10 + [50]
+    assert get_kind("autoencoder").episodes(config) == [100] * 10 + [50]
 
 
 def test_hard_negatives_fall_back_to_easy_ones_and_are_counted(house2_map, monkeypatch):

@@ -99,7 +99,7 @@ def test_geodesic_rejects_points_outside_free_space():
 
 
 def test_costmap_grows_near_obstacles(house2_map):
-    cost = house2_map.costmap()
+    cost = house2_map.costmap(4.0, 0.5)
     assert np.isinf(cost[~house2_map.free]).all()
     free_cost = cost[house2_map.free]
     assert free_cost.min() == pytest.approx(1.0)

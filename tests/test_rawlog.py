@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from pano_dataset.format.rawlog import TOPICS, RawLogWriter, read_frames
+from pano_dataset.sim.actions import Action
 from pano_dataset.sim.pose import Pose2D
-from pano_dataset.sim.simulator import Action
 
 NAMES = ["forward", "left", "right", "stop"]
 

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from pano_dataset.build.config import KINDS
+from pano_dataset.build.kinds import KINDS
 from pano_dataset.build.staging import locked
 from pano_dataset.cli import main
 

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 import scans
 
-from pano_dataset.build.config import KINDS
+from pano_dataset.build.kinds import KINDS
 from pano_dataset.cli import main
 from pano_dataset.scenes import ImportOptions
 from pano_dataset.scenes.rosmap import classify, load_rosmap, read_yaml

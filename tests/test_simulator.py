@@ -4,8 +4,9 @@ import numpy as np
 import pytest
 
 from pano_dataset.errors import PanoError
+from pano_dataset.sim.actions import Action
 from pano_dataset.sim.pose import Pose2D
-from pano_dataset.sim.simulator import Action, Simulator
+from pano_dataset.sim.simulator import Simulator
 
 
 def _room_centre(scene, k=0):

@@ -7,11 +7,14 @@ import pyarrow.parquet as pq
 import pytest
 import torch
 
-from pano_dataset.format.features import features, frame, trajectory_frame
+from pano_dataset.build.kinds import get_kind
+from pano_dataset.build.kinds.trajectories import trajectory_frame
+from pano_dataset.format.features import GOAL_INDEX, RGB, VIEW_INDEX, frame
 from pano_dataset.format.writer import DataFile, write_dataset, write_meta
 from pano_dataset.sim.pose import Pose2D
 
 RES = 32
+FEATURES = get_kind("trajectories").features(RES)
 
 
 def _episodes(kind: str, lengths: list[int], res: int = RES) -> list[list[dict]]:
@@ -32,8 +35,8 @@ def _episodes(kind: str, lengths: list[int], res: int = RES) -> list[list[dict]]
                 frames.append(trajectory_frame(rgb, depth, pose, int(rng.integers(4)), e,
                                                Pose2D(1.0, 2.0, 0.5)))
             else:
-                frames.append(frame(rgb, depth, pose, **{"goal.index": np.array([e]),
-                                                         "view.index": np.array([k])}))
+                frames.append(frame(rgb, depth, pose, **{GOAL_INDEX: np.array([e]),
+                                                         VIEW_INDEX: np.array([k])}))
         out.append(frames)
     return out
 
@@ -42,7 +45,7 @@ def _stock(root, repo_id, kind, episodes, n_train, res):
     """The same frames through lerobot 0.4.4's own writer."""
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
-    ds = LeRobotDataset.create(repo_id, fps=10, features=features(kind, res), root=root,
+    ds = LeRobotDataset.create(repo_id, fps=10, features=get_kind(kind).features(res), root=root,
                                use_videos=False)
     for frames in episodes:
         for f in frames:
@@ -76,7 +79,8 @@ def test_stock_loader_sees_the_same_dataset_as_from_lerobots_writer(tmp_path, ki
     episodes = _episodes(kind, lengths, res)
     n_train = len(lengths) - 1
     _stock(tmp_path / "stock", "t/stock", kind, episodes, n_train, res)
-    write_dataset(tmp_path / "pano", "t/pano", kind, res, iter(episodes), n_train)
+    write_dataset(tmp_path / "pano", "t/pano", get_kind(kind).features(res), iter(episodes),
+                  n_train)
     stock = LeRobotDataset("t/stock", root=tmp_path / "stock")
     ours = LeRobotDataset("t/pano", root=tmp_path / "pano")
 
@@ -119,26 +123,26 @@ def test_data_files_of_several_shards_load_as_one_dataset(tmp_path):
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
     episodes = _episodes("trajectories", [4, 6, 3])
-    first = DataFile(tmp_path, 0, "trajectories", RES, 0, 0)
+    first = DataFile(tmp_path, 0, FEATURES, 0, 0)
     records = [first.add_episode(episodes[0]), first.add_episode(episodes[1])]
     first.close()
-    second = DataFile(tmp_path, 1, "trajectories", RES, 2, 10)
+    second = DataFile(tmp_path, 1, FEATURES, 2, 10)
     records.append(second.add_episode(episodes[2]))
     second.close()
-    write_meta(tmp_path, "t/two", "trajectories", RES, records, 2)
+    write_meta(tmp_path, "t/two", FEATURES, records, 2)
     ds = LeRobotDataset("t/two", root=tmp_path)
     assert len(ds) == 13 and ds.num_episodes == 3
     item = ds[11]
     assert item["episode_index"].item() == 2 and item["frame_index"].item() == 1
     assert item["index"].item() == 11
-    expected = torch.from_numpy(episodes[2][1]["observation.images.rgb"]).permute(2, 0, 1)
+    expected = torch.from_numpy(episodes[2][1][RGB]).permute(2, 0, 1)
     assert torch.equal((item["observation.images.rgb"] * 255).round().to(torch.uint8), expected)
     assert json.loads((tmp_path / "meta/info.json").read_text())["splits"] == {
         "train": "0:2", "test": "2:3"}
 
 
 def test_an_unclosed_data_file_does_not_look_finished(tmp_path):
-    data = DataFile(tmp_path, 0, "trajectories", RES, 0, 0)
+    data = DataFile(tmp_path, 0, FEATURES, 0, 0)
     data.add_episode(_episodes("trajectories", [3])[0])
     assert not (tmp_path / data.rel).exists()
     data.abort()

@@ -1,140 +1,142 @@
-"""Build configuration: presets, command-line overrides, validation and the config hash."""
+"""What a build is asked for: ``BuildConfig`` (every field documented where it is defined),
+the presets beside it, and the checks of its values (made before any work starts).
+
+The config knows nothing of what each dataset kind does with it: a kind (``kinds/``) says
+which fields its data depends on (its part of the config hash) and checks the fields it uses.
+"""
 
 from __future__ import annotations
 
-import hashlib
-import json
 import os
 import re
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 from .. import __version__
 from ..errors import PanoError
 from ..expert.goals import split_counts
-from ..sim.robot import RobotConfig
 from ..scenes.sources import ImportOptions
+from ..sim.robot import RobotConfig
+from ..sim.simulator import check_resolution
 
-# SemVer of each kind of dataset pano writes; what a bump means: docs/dataset-format.md
-DATASET_VERSIONS = {"panoramas": "1.1.0", "trajectories": "1.1.0", "autoencoder": "1.0.0",
-                    "goal_pairs": "1.0.0"}
-KINDS = tuple(DATASET_VERSIONS)
-# what each kind needs built first (trajectories and pairs refer to the goal set's panoramas)
-NEEDS = {"panoramas": (), "trajectories": ("panoramas",), "autoencoder": (),
-         "goal_pairs": ("panoramas",)}
-PRESETS = ("tiny", "default", "paper")
 STARTS_PER_GOAL = 10  # presets: trajectories per goal (every goal's field serves its starts)
-VIEWS_PER_EPISODE = 100  # autoencoder views are grouped into episodes of this many frames
-VIEW_TEST_FRACTION = 0.1  # the paper's 90/10 split of the autoencoder views (by episode)
-PLANNER = {"factor": 3, "weight": 4.0, "falloff": 0.5}  # see docs/expert-trajectories.md
-# goal pairs (docs/dataset-format.md): positives within 0.1 m of the goal; negatives at least
-# 1 m away, half of them hard (1-2 m with a clear line of sight), the rest easy; a goal's pairs
-# in episodes of at most this many frames
-PAIR_SAMPLING = {"positive_radius": 0.1, "negative_min": 1.0, "hard_max": 2.0,
-                 "hard_fraction": 0.5, "frames_per_episode": 100}
+REPO_PREFIX = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,95}$")  # a Hugging Face namespace
 
-# the paper's trajectory counts (default: a fifth); areas have longer trajectories
+
+@dataclass(frozen=True)
+class Preset:
+    """Counts and resolution of a preset; every one can be overridden on the command line."""
+
+    goals: int
+    """Goal locations of the goal set (each with a panorama), split 80/20 by goal."""
+    episodes: int
+    """Expert trajectories, shared among the goals."""
+    views: int
+    """Autoencoder views."""
+    pairs: int
+    """Goal-checker pairs per class: ``pairs`` positives and ``pairs`` negatives."""
+    resolution: int
+    """Image side in pixels (square images)."""
+
+
+# the paper's trajectory counts per environment (default: a fifth); an imported env counts as
+# house17; areas have longer trajectories, so fewer
 _TRAJECTORIES = {
     "paper": {"house2": 7000, "house1": 7000, "house17": 5000, "area2": 3000, "area1": 3000},
     "default": {"house2": 1400, "house1": 1400, "house17": 1000, "area2": 600, "area1": 600},
 }
-_RESOLUTION = {"tiny": 32, "default": 64, "paper": 256}
-_VIEWS = {"tiny": 200, "default": 24_000, "paper": 120_000}  # autoencoder views
-_PAIRS = {"tiny": 16, "default": 30_000, "paper": 150_000}  # goal pairs per class
-_REPO_PREFIX = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,95}$")
+
+
+def _scaled(preset: str, env: str, views: int, pairs: int, resolution: int) -> Preset:
+    episodes = _TRAJECTORIES[preset].get(env, _TRAJECTORIES[preset]["house17"])
+    return Preset(max(2, episodes // STARTS_PER_GOAL), episodes, views, pairs, resolution)
+
+
+PRESETS = {
+    # seconds: for tests and trying things out
+    "tiny": lambda env: Preset(goals=4, episodes=8, views=200, pairs=16, resolution=32),
+    # minutes on a 2-core CPU-only machine: about a fifth of the paper's counts, at 64²
+    "default": lambda env: _scaled("default", env, views=24_000, pairs=30_000, resolution=64),
+    # the paper's counts at 256²
+    "paper": lambda env: _scaled("paper", env, views=120_000, pairs=150_000, resolution=256),
+}
 
 
 def preset_values(preset: str, env: str) -> dict:
-    """Counts and resolution a preset gives an environment."""
+    """The counts and resolution a preset gives an environment, by field name."""
     if preset not in PRESETS:
         raise PanoError(f"unknown preset {preset!r}; choose one of {', '.join(PRESETS)}")
-    common = {"views": _VIEWS[preset], "pairs": _PAIRS[preset],
-              "resolution": _RESOLUTION[preset]}
-    if preset == "tiny":
-        return {"goals": 4, "episodes": 8, **common}
-    episodes = _TRAJECTORIES[preset].get(env, _TRAJECTORIES[preset]["house17"])
-    return {"goals": max(2, episodes // STARTS_PER_GOAL), "episodes": episodes, **common}
+    return asdict(PRESETS[preset](env))
 
 
 @dataclass(frozen=True)
 class BuildConfig:
-    """Everything a build needs. ``content`` fields are hashed; where and how fast are not."""
+    """Everything a build needs. The fields up to ``raw`` decide the data (each kind hashes the
+    ones it depends on); the rest say where it goes and how it is run."""
 
     env: str
+    """Dataset name of the environment: a built-in's name, or an imported file's name."""
     scene_sha256: str
-    kind: str = "all"  # a kind of KINDS (with what it needs) or all of them
+    """Hash of the scene the build is for; a scene that changed since is refused."""
+    kind: str = "all"
+    """A dataset kind (``kinds.KINDS``; built with the kinds it refers to), or ``all``."""
     goals: int = 4
+    """Goal locations of the shared goal set (at least 2: one train, one test)."""
     episodes: int = 8
+    """Expert trajectories, shared among the goals."""
     views: int = 200
+    """Autoencoder views."""
     pairs: int = 16
+    """Goal-checker pairs per class."""
     resolution: int = 32
+    """Image side in pixels."""
     seed: int = 0
+    """Seed of every random choice (goals, starts, views, pairs)."""
     renderer: str = "tiny"
+    """``tiny`` (TinyRenderer, CPU) or ``egl``; resolved from ``auto`` by the CLI."""
     robot: RobotConfig = field(default_factory=RobotConfig)
-    raw: bool = True  # MCAP raw logs in raw/ beside the LeRobot data (--no-raw: False)
-    # not part of the config hash
+    """The robot: footprint, camera, action sizes."""
+    raw: bool = True
+    """MCAP raw logs in ``raw/`` beside the LeRobot data (``--no-raw``: False)."""
     out: Path | None = None
+    """``--out DIR``: roots go to ``DIR/<env>-<kind>``; None: under ``$HF_LEROBOT_HOME``."""
     repo_prefix: str = "pano"
+    """Namespace of the repo ids (``<prefix>/<env>-<kind>``)."""
     workers: int = 1
+    """Worker processes."""
     overwrite: bool = False
+    """Replace roots that hold data of another config."""
     command: str = ""
-    # an imported env (``--env PATH``): its file and options (the scene hash covers what they
-    # give), and the licence the user names for it
+    """The command line that asked for the build (recorded in manifests and cards)."""
     source: str | None = None
+    """An imported env's file (``--env PATH``); None for a built-in."""
     import_options: ImportOptions | None = None
+    """An imported env's options (the scene hash covers what they change)."""
     license: str | None = None
+    """The licence the user names for an imported env (``--license``)."""
 
     def __post_init__(self) -> None:
-        validate_counts(self.goals, self.episodes, self.resolution, self.seed)
-        if self.kind not in (*KINDS, "all"):
-            raise PanoError(f"unknown kind {self.kind!r}; choose one of {', '.join(KINDS)} "
-                            "or all")
-        kinds = self.kinds()
-        if "autoencoder" in kinds and (isinstance(self.views, bool) or not isinstance(
-                self.views, int) or self.views < 2 * VIEWS_PER_EPISODE):
-            raise PanoError(f"--views must be an integer >= {2 * VIEWS_PER_EPISODE} (two "
-                            f"{VIEWS_PER_EPISODE}-view episodes: one train, one test), got "
-                            f"{self.views!r}")
-        if "goal_pairs" in kinds and (isinstance(self.pairs, bool) or not isinstance(
-                self.pairs, int) or self.pairs < self.goals):
-            raise PanoError(f"--pairs must be an integer >= --goals ({self.goals}: every goal "
-                            f"gets a positive and a negative), got {self.pairs!r}")
-        if not _REPO_PREFIX.match(self.repo_prefix):
+        check_count("goals", self.goals, 2, "one train goal, one test goal")
+        check_resolution(self.resolution)
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or not (
+                0 <= self.seed < 2**63):
+            raise PanoError(f"--seed must be an integer in [0, 2^63), got {self.seed!r}")
+        split_counts(self.goals)
+        if not REPO_PREFIX.match(self.repo_prefix):
             raise PanoError(f"invalid repo prefix {self.repo_prefix!r}: use letters, digits, "
                             "'-', '_' or '.' (a Hugging Face namespace)")
         if not isinstance(self.workers, int) or self.workers < 1:
             raise PanoError(f"--workers must be a positive integer, got {self.workers!r}")
 
-    # ------------------------------------------------------------------ identity
-    def content(self, kind: str) -> dict:
-        """What the data of ``kind`` depends on: the config hash covers exactly this."""
-        views = {
-            "kind": kind, "dataset_version": DATASET_VERSIONS[kind], "env": self.env,
-            "scene_sha256": self.scene_sha256, "robot": self.robot.to_dict(),
-            "resolution": self.resolution, "renderer": self.renderer, "seed": self.seed,
-            "raw_logs": self.raw,
-        }
-        if kind == "autoencoder":
-            return {**views, "views": self.views, "views_per_episode": VIEWS_PER_EPISODE}
-        goal_set = {**views, "goals": self.goals}
-        if kind == "panoramas":
-            return goal_set
-        if kind == "goal_pairs":
-            return {**goal_set, "pairs": self.pairs, "sampling": PAIR_SAMPLING}
-        return {**goal_set, "episodes": self.episodes, "planner": PLANNER}
-
-    def config_sha256(self, kind: str) -> str:
-        text = json.dumps(self.content(kind), sort_keys=True, separators=(",", ":"))
-        return hashlib.sha256(text.encode()).hexdigest()
+    def scene_content(self) -> dict:
+        """What every kind's data depends on: the scene, the robot, the camera, the seed."""
+        return {"env": self.env, "scene_sha256": self.scene_sha256,
+                "robot": self.robot.to_dict(), "resolution": self.resolution,
+                "renderer": self.renderer, "seed": self.seed, "raw_logs": self.raw}
 
     def scene_args(self) -> tuple[str, ImportOptions | None, str]:
         """``open_env``'s arguments for this env: (built-in name or path, options, name)."""
         return self.source or self.env, self.import_options, self.env
-
-    def kinds(self) -> list[str]:
-        """The kinds this build makes, in ``KINDS`` order, with those they need."""
-        wanted = set(KINDS) if self.kind == "all" else {self.kind, *NEEDS[self.kind]}
-        return [k for k in KINDS if k in wanted]
 
     def repo_id(self, kind: str) -> str:
         return f"{self.repo_prefix}/{self.env}-{kind}"
@@ -146,18 +148,11 @@ class BuildConfig:
             return Path(self.out) / f"{self.env}-{kind}"
         return lerobot_home() / self.repo_id(kind)
 
-    def per_goal(self, total: int) -> list[int]:
-        """``total`` shared among the goals as evenly as possible (the first get one more)."""
-        base, extra = divmod(total, self.goals)
-        return [base + (1 if g < extra else 0) for g in range(self.goals)]
 
-    def episodes_per_goal(self) -> list[int]:
-        return self.per_goal(self.episodes)
-
-    def view_episodes(self) -> list[int]:
-        """Frames of each autoencoder episode: ``VIEWS_PER_EPISODE``, the last one fewer."""
-        return [min(VIEWS_PER_EPISODE, self.views - a)
-                for a in range(0, self.views, VIEWS_PER_EPISODE)]
+def check_count(name: str, value, lo: int, why: str) -> None:
+    """Refuse a count that is not an integer of at least ``lo`` (``why``: what needs that)."""
+    if isinstance(value, bool) or not isinstance(value, int) or value < lo:
+        raise PanoError(f"--{name} must be an integer >= {lo} ({why}), got {value!r}")
 
 
 def default_workers() -> int:
@@ -178,25 +173,13 @@ def lerobot_home() -> Path:
     return Path(hf_home).expanduser() / "lerobot"
 
 
-def validate_counts(goals: int, episodes: int, resolution: int, seed: int) -> None:
-    for name, value, lo in (("goals", goals, 2), ("episodes", episodes, 1),
-                            ("resolution", resolution, 16)):
-        if isinstance(value, bool) or not isinstance(value, int) or value < lo:
-            raise PanoError(f"--{name} must be an integer >= {lo}, got {value!r}")
-    if resolution > 1024:
-        raise PanoError(f"--resolution must be at most 1024, got {resolution}")
-    if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed < 2**63:
-        raise PanoError(f"--seed must be an integer in [0, 2^63), got {seed!r}")
-    split_counts(goals)
-
-
 def generator_info() -> dict:
     """pano's version and, when run from a git checkout, its commit."""
     import subprocess
 
     commit = None
     try:
-        repo = Path(__file__).resolve().parent.parent
+        repo = Path(__file__).resolve().parents[2]
         out = subprocess.run(["git", "-C", str(repo), "rev-parse", "HEAD"], capture_output=True,
                              text=True, timeout=5)
         if out.returncode == 0:

@@ -16,11 +16,9 @@ import os
 from dataclasses import dataclass
 from pathlib import Path
 
-PANORAMA_GOALS = 125  # goals per panoramas shard: 1000 frames, one raw log file
-TRAJECTORY_GOALS = 1  # goals per trajectories shard: its ~10 trajectories (~1,200 frames)
-EPISODES_PER_SHARD = 10  # autoencoder and goal pairs: <= 10 x 100 frames, one raw log file
+EPISODES_PER_SHARD = 10  # shards of still views: <= 10 x 100 frames, one raw log file
 RECORDS = "pano/shards"
-PLANS = "pano/plans"  # a goal's planned trajectories, from its plan job to its shard's job
+PLANS = "pano/plans"  # files a kind passes between its jobs (trajectories: a goal's plans)
 
 
 @dataclass(frozen=True)
@@ -42,25 +40,23 @@ class Shard:
                 "first_index": self.first_index}
 
 
-def goal_ranges(kind: str, goals: int) -> list[range]:
-    size = PANORAMA_GOALS if kind == "panoramas" else TRAJECTORY_GOALS
-    return [range(a, min(a + size, goals)) for a in range(0, goals, size)]
+def share(total: int, parts: int) -> list[int]:
+    """``total`` shared among ``parts`` as evenly as possible (the first get one more)."""
+    base, extra = divmod(total, parts)
+    return [base + (1 if k < extra else 0) for k in range(parts)]
 
 
-def panorama_shards(goals: int) -> list[Shard]:
-    """The panoramas shards: 8 frames per goal, so their offsets are known up front (those
-    of trajectories shards come from planning, goal by goal)."""
-    return [Shard("panoramas", n, r, r, 8 * r.start)
-            for n, r in enumerate(goal_ranges("panoramas", goals))]
+def chunks(total: int, size: int) -> list[range]:
+    """``range(total)`` cut into consecutive ranges of ``size`` (the last one shorter)."""
+    return [range(a, min(a + size, total)) for a in range(0, total, size)]
 
 
-def episode_shards(kind: str, lengths: list[int], goals: list[int] | None = None
-                   ) -> list[Shard]:
-    """Shards of ``EPISODES_PER_SHARD`` consecutive episodes of known ``lengths`` (frames);
-    ``goals``: each episode's goal, if episodes belong to goals."""
+def episode_shards(kind: str, lengths: list[int], goals: list[int] | None = None,
+                   per_shard: int = EPISODES_PER_SHARD) -> list[Shard]:
+    """Shards of ``per_shard`` consecutive episodes of known ``lengths`` (frames); ``goals``:
+    each episode's goal, if episodes belong to goals."""
     shards, index = [], 0
-    for n, a in enumerate(range(0, len(lengths), EPISODES_PER_SHARD)):
-        episodes = range(a, min(a + EPISODES_PER_SHARD, len(lengths)))
+    for n, episodes in enumerate(chunks(len(lengths), per_shard)):
         covered = (range(goals[episodes.start], goals[episodes.stop - 1] + 1) if goals
                    else range(0))
         shards.append(Shard(kind, n, covered, episodes, index))
@@ -70,10 +66,6 @@ def episode_shards(kind: str, lengths: list[int], goals: list[int] | None = None
 
 def record_path(staging: Path, number: int) -> Path:
     return Path(staging) / RECORDS / f"{number:05d}.json"
-
-
-def plan_path(staging: Path, goal: int) -> Path:
-    return Path(staging) / PLANS / f"goal-{goal:06d}.npz"
 
 
 def write_record(staging: Path, shard: Shard, record: dict) -> None:

@@ -16,9 +16,9 @@ import math
 
 import numpy as np
 
+from ..sim.actions import Action
 from ..sim.pose import Pose2D, wrap_angle
 from ..sim.robot import RobotConfig
-from ..sim.simulator import Action
 
 LOOKAHEAD = 25  # waypoints (1 cm apart: 25 cm)
 TURN_THRESHOLD = math.radians(20.0)

@@ -1,5 +1,5 @@
 """Goal-checker pairs: current views near a goal of the goal set (positives) or away from it
-(negatives, hard and easy), and how a goal's pairs are cut into episodes.
+(negatives, hard and easy).
 
 A pair is a current view and a goal; the goal's panorama is episode ``goal.index`` of the
 sibling ``<env>-panoramas`` root, so a pair dataset stores only the current views. Distances
@@ -12,27 +12,57 @@ from __future__ import annotations
 import math
 from collections import Counter
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
+from enum import IntEnum
 
 import numpy as np
 
-from ..build.config import PAIR_SAMPLING, BuildConfig
 from ..errors import PanoError
-from ..format.features import PAIR_KINDS
 from ..sim.navmap import NavMap
 from ..sim.pose import Pose2D
 
-POSITIVE, HARD_NEGATIVE, EASY_NEGATIVE = range(len(PAIR_KINDS))  # ``pair.kind`` values
+
+class PairKind(IntEnum):
+    """What a current view is to its goal: the datasets' ``pair.kind`` values."""
+
+    POSITIVE = 0
+    HARD_NEGATIVE = 1
+    EASY_NEGATIVE = 2
+
+
+POSITIVE, HARD_NEGATIVE, EASY_NEGATIVE = PairKind
+PAIR_KINDS = [k.name.lower() for k in PairKind]  # "positive", "hard_negative", "easy_negative"
+
+
+@dataclass(frozen=True)
+class PairSampling:
+    """Where the goal checker's current views are drawn (docs/dataset-format.md)."""
+
+    positive_radius: float = 0.1
+    """Metres: positives lie within this distance of the goal (the trajectories' end
+    tolerance)."""
+    negative_min: float = 1.0
+    """Metres: negatives lie at least this far from the goal."""
+    hard_max: float = 2.0
+    """Metres: hard negatives lie ``negative_min``..``hard_max`` away, the goal in sight."""
+    hard_fraction: float = 0.5
+    """Share of the negatives that are hard; the rest are easy (anywhere else)."""
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+PAIR_SAMPLING = PairSampling()  # the builds'
 _BATCH = 64  # candidates drawn at a time
 _TRIES = 200  # batches per class before giving up on it
 
 
 @dataclass(frozen=True)
 class Pair:
-    """A current view's pose and what it is to its goal (``PAIR_KINDS`` index)."""
+    """A current view's pose and what it is to its goal."""
 
     pose: Pose2D
-    kind: int
+    kind: PairKind
 
     @property
     def label(self) -> int:
@@ -74,7 +104,7 @@ def _draw(n: int, propose: Callable[[], list[Pose2D]], check: Callable[[Pose2D],
 
 
 def sample_pairs(navmap: NavMap, goal: Pose2D, n: int, rng: np.random.Generator,
-                 rejections: Counter, sampling: dict = PAIR_SAMPLING) -> list[Pair]:
+                 rejections: Counter, sampling: PairSampling = PAIR_SAMPLING) -> list[Pair]:
     """``n`` positives and ``n`` negatives for ``goal``, in random order; every pose is one the
     robot fits at (a free cell of the map), with a uniform heading.
 
@@ -84,8 +114,7 @@ def sample_pairs(navmap: NavMap, goal: Pose2D, n: int, rng: np.random.Generator,
     least ``negative_min`` away that is not a hard negative). A goal with too few hard
     candidates gets easy negatives instead, counted in ``rejections``.
     """
-    radius, near, far = (sampling["positive_radius"], sampling["negative_min"],
-                         sampling["hard_max"])
+    radius, near, far = sampling.positive_radius, sampling.negative_min, sampling.hard_max
     gxy = (goal.x, goal.y)
 
     def is_hard(p: Pose2D, d: float) -> bool:
@@ -116,7 +145,7 @@ def sample_pairs(navmap: NavMap, goal: Pose2D, n: int, rng: np.random.Generator,
         rejections["positive: at the goal itself"] += n - len(positives)
         positives += [Pose2D(goal.x, goal.y, float(h))
                       for h in rng.uniform(-math.pi, math.pi, n - len(positives))]
-    n_hard = int(round(n * sampling["hard_fraction"]))
+    n_hard = int(round(n * sampling.hard_fraction))
     hards = _draw(n_hard, lambda: _ring(rng, goal, near, far), hard, "hard_negative",
                   rejections)
     if len(hards) < n_hard:
@@ -132,10 +161,3 @@ def sample_pairs(navmap: NavMap, goal: Pose2D, n: int, rng: np.random.Generator,
              + [Pair(p, EASY_NEGATIVE) for p in easies])
     return [pairs[k] for k in rng.permutation(len(pairs))]
 
-
-def pair_episodes(config: BuildConfig) -> list[tuple[int, int, int]]:
-    """Each episode's (goal, first, stop) over its goal's ``2 n`` pairs: a goal's pairs in
-    episodes of at most ``frames_per_episode`` frames, goals in order (train goals first)."""
-    size = PAIR_SAMPLING["frames_per_episode"]
-    return [(g, a, min(a + size, 2 * n))
-            for g, n in enumerate(config.per_goal(config.pairs)) for a in range(0, 2 * n, size)]

@@ -11,13 +11,32 @@ so every start of that goal (and every resampled one) is a traceback.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 
 import numpy as np
 
 from ..sim.navmap import NavMap
 
 WAYPOINT_SPACING = 0.01  # metres between expert waypoints
+
+
+@dataclass(frozen=True)
+class PlannerParams:
+    """How the expert plans (docs/expert-trajectories.md); a build's config hash covers every
+    field, and every field reaches ``GoalPlanner``."""
+
+    factor: int = 3
+    """Coarse grid: every ``factor``-th cell of the 1 cm map (3 cm), for speed."""
+    weight: float = 4.0
+    """Extra cost at the edge of free space (a cell there costs ``1 + weight``)."""
+    falloff: float = 0.5
+    """Metres from the edge of free space over which the extra cost falls to 0."""
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+PLANNER = PlannerParams()  # the builds' expert
 
 
 @dataclass(frozen=True)
@@ -46,14 +65,14 @@ def resample(points: np.ndarray, spacing: float = WAYPOINT_SPACING) -> np.ndarra
 class GoalPlanner:
     """Plans from any number of starts to one goal with two shared Dijkstra fields."""
 
-    def __init__(self, navmap: NavMap, goal: tuple[float, float], factor: int = 3,
-                 weight: float = 4.0, falloff: float = 0.5) -> None:
+    def __init__(self, navmap: NavMap, goal: tuple[float, float],
+                 params: PlannerParams = PLANNER) -> None:
         self.navmap = navmap
         self.goal = (float(goal[0]), float(goal[1]))
-        self.factor = factor
+        self.factor = factor = params.factor
         # coarse cell [a, b] stands for fine cell [a*f + f//2, b*f + f//2]
         off = factor // 2
-        self._cost = navmap.costmap(weight, falloff)[off::factor, off::factor]
+        self._cost = navmap.costmap(params.weight, params.falloff)[off::factor, off::factor]
         self._unit = np.where(np.isfinite(self._cost), 1.0, np.inf)
         self._goal_cell = self._snap(self.goal)
         self._mcp = None

@@ -9,12 +9,13 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import PanoError
+from ..sim.actions import Action
 from ..sim.navmap import NavMap
 from ..sim.pose import Pose2D
-from ..sim.simulator import Action, Simulator
+from ..sim.simulator import Simulator
 from .discretizer import DiscretizeError, discretize
 from .goals import Goal
-from .planner import GoalPlanner
+from .planner import PLANNER, GoalPlanner, PlannerParams
 
 END_TOLERANCE = 0.1  # metres: an executed trajectory must end this close to its goal
 MIN_START_DISTANCE = 1.0  # metres (straight line) between a start and its goal
@@ -85,13 +86,13 @@ def candidates(navmap: NavMap, planner: GoalPlanner, goal: Goal, rng: np.random.
 
 def expert_trajectories(sim: Simulator, navmap: NavMap, goal: Goal, count: int,
                         rng: np.random.Generator, rejections: Counter | None = None,
-                        factor: int = 3) -> list[Trajectory]:
+                        params: PlannerParams = PLANNER) -> list[Trajectory]:
     """``count`` collision-free trajectories from random starts to ``goal``, each ending
     within 0.1 m of it; one planner (two Dijkstra fields) serves them all."""
     rejections = rejections if rejections is not None else Counter()
     if count == 0:
         return []
-    planner = GoalPlanner(navmap, (goal.pose.x, goal.pose.y), factor=factor)
+    planner = GoalPlanner(navmap, (goal.pose.x, goal.pose.y), params)
     stream = candidates(navmap, planner, goal, rng, sim.robot, rejections)
     out: list[Trajectory] = []
     for _ in range(count):

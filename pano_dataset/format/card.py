@@ -11,35 +11,16 @@ from __future__ import annotations
 import json
 import re
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-from .features import MEANINGS, PAIR_KINDS, features
+from ..sim.simulator import PANORAMA_VIEWS
+from .features import GOAL_INDEX, MEANINGS
+
+if TYPE_CHECKING:
+    from ..build.kinds import DatasetKind
 
 CARD = "README.md"
 
-SUMMARIES = {
-    "panoramas": "The goal set: one episode per goal, 8 RGBD views at the goal location "
-                 "(view 0 at a random heading, then +45 deg each). Episode index = goal index; "
-                 "the other kinds of this environment refer to goals by it.",
-    "trajectories": "Expert trajectories to the goals of the goal set: one episode per "
-                    "trajectory, one frame per action (10 fps of simulated time), each frame "
-                    "the view before the action and the action (forward 0.1 m, left/right "
-                    "10 deg, stop). For training the navigation policy by imitation.",
-    "autoencoder": "RGBD views at random collision-free poses with uniform headings, in "
-                   "episodes of 100 views, for training the RGBD autoencoder (the paper: "
-                   "120K views per environment, 90/10 split).",
-    "goal_pairs": "Current views for the goal checker, each paired with a goal of the goal set "
-                  "(its panorama: episode goal.index of the panoramas root): positives within "
-                  "0.1 m of the goal (any heading); negatives at least 1 m away, hard ones "
-                  "1-2 m away with the goal in plain sight and easy ones anywhere else.",
-}
-SPLITS = {
-    "panoramas": "by goal, 80/20 (the paper's): train goals first",
-    "trajectories": "by goal: a trajectory is a test episode exactly when its goal is a test "
-                    "goal, so no test goal is seen in training",
-    "autoencoder": "90/10 by episode of independent views (the paper's 90/10 by view)",
-    "goal_pairs": "by goal, the goal set's: pairs of test goals are test pairs (this replaces "
-                  "the paper's random 90/10)",
-}
 VERSIONING = ("SemVer: major - a record changes meaning; minor - fields or files are added; "
               "patch - the same data re-serialized")
 
@@ -68,15 +49,14 @@ def _license_front_matter(licence: str) -> list[str]:
     return ["license: other", f"license_name: {json.dumps(licence)}"]
 
 
-def _count_lines(kind: str, c: dict) -> list[str]:
+def _count_lines(kind: DatasetKind, c: dict) -> list[str]:
     lines = [f"| episodes | {c['episodes']:,} ({c['train_episodes']:,} train / "
              f"{c['test_episodes']:,} test) |",
              f"| frames | {c['frames']:,} ({c['train_frames']:,} train / "
              f"{c['frames'] - c['train_frames']:,} test) |"]
     if "goals" in c:
         lines.append(f"| goals of the goal set | {c['goals']:,} |")
-    if kind == "goal_pairs":
-        lines += [f"| {name.replace('_', ' ')}s | {c[f'{name}s']:,} |" for name in PAIR_KINDS]
+    lines += kind.count_lines(c)
     if c.get("rejections"):
         reasons = ", ".join(f"{k}: {v:,}" for k, v in sorted(c["rejections"].items()))
         lines.append(f"| rejected candidates | {c['rejected']:,} ({reasons}) |")
@@ -95,21 +75,22 @@ def _load(manifest: dict) -> str:
         panoramas = manifest["panoramas"]["repo_id"]
         code += [f'panoramas = LeRobotDataset("{panoramas}", '
                  f'root=here.parent / "{panoramas.split("/")[-1]}")',
-                 "g = int(frame[\"goal.index\"])  # the frame's goal = episode g of panoramas",
+                 f'g = int(frame["{GOAL_INDEX}"])  # the frame\'s goal = episode g of panoramas',
                  'first = panoramas.meta.episodes["dataset_from_index"][g]',
-                 "goal_views = [panoramas[first + k] for k in range(8)]"]
+                 f"goal_views = [panoramas[first + k] for k in range({PANORAMA_VIEWS})]"]
     return "\n".join(code)
 
 
-def card_text(manifest: dict) -> str:
-    """The card of the root ``manifest`` describes (its ``files`` not needed)."""
-    kind, c, cfg = manifest["kind"], manifest["counts"], manifest["config"]
+def card_text(manifest: dict, kind: DatasetKind) -> str:
+    """The card of the root ``manifest`` describes (its ``files`` not needed), of ``kind``."""
+    c, cfg = manifest["counts"], manifest["config"]
     source, licence = _source(manifest)
     gen = manifest["generator"]
     built_by = f"pano {gen['version']}" + (f" (commit {gen['git_commit'][:12]})"
                                            if gen.get("git_commit") else "")
-    spec = features(kind, cfg["resolution"])
-    feature_rows = [f"| `{name}` | {f['dtype']} {tuple(f['shape'])} | {MEANINGS[name]} |"
+    spec = kind.features(cfg["resolution"])
+    meanings = {**MEANINGS, **kind.meanings}
+    feature_rows = [f"| `{name}` | {f['dtype']} {tuple(f['shape'])} | {meanings[name]} |"
                     for name, f in spec.items()]
     raw = (f"`raw/`: {manifest['raw_logs']['files']:,} MCAP raw logs (Foxglove schemas; open "
            "them in Foxglove or any MCAP reader)" if manifest["raw_logs"]["written"]
@@ -117,9 +98,9 @@ def card_text(manifest: dict) -> str:
     front = _license_front_matter(licence)
     lines = [
         "---", *front, "task_categories:", "- robotics",
-        "tags:", "- LeRobot", "- pano", "- navigation", f"- {kind}",
+        "tags:", "- LeRobot", "- pano", "- navigation", f"- {kind.name}",
         "configs:", "- config_name: default", "  data_files: data/*/*.parquet", "---", "",
-        f"# {manifest['repo_id']}", "", SUMMARIES[kind], "",
+        f"# {manifest['repo_id']}", "", kind.summary, "",
         "| | |", "|---|---|",
         f"| environment | `{manifest['env']}` |",
         f"| scene | {source} |",
@@ -130,9 +111,10 @@ def card_text(manifest: dict) -> str:
         f"| command | `{manifest['command'] or '(called from Python)'}` |",
         f"| seed | {manifest['seed']} |",
         f"| config sha256 | `{manifest['config_sha256']}` |",
-        f"| resolution | {cfg['resolution']} x {cfg['resolution']}, 90 deg field of view |",
+        f"| resolution | {cfg['resolution']} x {cfg['resolution']}, "
+        f"{cfg['robot']['fov_deg']:g} deg field of view |",
         "", "## Counts and splits", "", "| | |", "|---|---|", *_count_lines(kind, c),
-        f"| split | {SPLITS[kind]} |",
+        f"| split | {kind.split} |",
         "", "LeRobot's `meta/info.json` holds the split as episode ranges (`splits`).",
         "", "## Features", "", "| feature | dtype, shape | meaning |", "|---|---|---|",
         *feature_rows,
@@ -154,7 +136,7 @@ def card_text(manifest: dict) -> str:
     return "\n".join(lines)
 
 
-def write_card(folder: Path, manifest: dict) -> Path:
+def write_card(folder: Path, manifest: dict, kind: DatasetKind) -> Path:
     path = Path(folder) / CARD
-    path.write_text(card_text(manifest))
+    path.write_text(card_text(manifest, kind))
     return path

@@ -19,7 +19,7 @@ if TYPE_CHECKING:  # annotations only: reading a manifest needs neither
     from ..scenes.spec import Scene
     from ..sim.navmap import NavMap
 
-from ..sizes import file_sha256
+from ..hashing import file_sha256, parquet_values_sha256
 
 MANIFEST = "pano/manifest.json"
 EPISODES = "pano/episodes.parquet"
@@ -36,53 +36,6 @@ def file_hashes(root: Path, known: dict[str, dict] | None = None,
         if p.is_file() and rel != MANIFEST and not rel.startswith(skip):
             out[rel] = known[rel]["sha256"] if rel in known else file_sha256(p)
     return out
-
-
-def _hash_array(h, arr) -> None:
-    """Feed a pyarrow array's values (not its buffers' layout) into a hash."""
-    import pyarrow as pa
-
-    if isinstance(arr.type, pa.ExtensionType):  # e.g. datasets' Array3D: hash its storage
-        arr = arr.storage
-    t = arr.type
-    if pa.types.is_struct(t):
-        for k in range(t.num_fields):
-            h.update(t.field(k).name.encode())
-            _hash_array(h, arr.field(k))
-    elif pa.types.is_list(t) or pa.types.is_large_list(t) or pa.types.is_fixed_size_list(t):
-        lengths = np.asarray(arr.value_lengths().to_numpy(zero_copy_only=False), np.int64)
-        if len(lengths) and (lengths == lengths[0]).all():  # e.g. an image's rows: n x W
-            h.update(np.array([-1, len(lengths), lengths[0]], np.int64).tobytes())
-        else:
-            h.update(lengths.tobytes())
-        _hash_array(h, arr.flatten())
-    elif pa.types.is_integer(t) or pa.types.is_floating(t) or pa.types.is_boolean(t):
-        h.update(str(t).encode())
-        h.update(np.ascontiguousarray(arr.to_numpy(zero_copy_only=False)))
-    else:  # strings, binaries and anything else: by value
-        for v in arr.to_pylist():
-            b = b"\0" if v is None else (v if isinstance(v, bytes) else repr(v).encode())
-            h.update(len(b).to_bytes(8, "little"))
-            h.update(b)
-
-
-def hash_table(h, table) -> None:
-    """Feed a table's values into a hash, column by column in name order."""
-    for name in sorted(table.column_names):
-        h.update(name.encode())
-        _hash_array(h, table.column(name).combine_chunks())
-
-
-def parquet_values_sha256(path: Path) -> str:
-    """Hash of a parquet file's values, row group by row group (one episode each in pano's and
-    lerobot's data files, so memory stays small)."""
-    import pyarrow.parquet as pq
-
-    h = hashlib.sha256()
-    pf = pq.ParquetFile(path)
-    for k in range(pf.num_row_groups):
-        hash_table(h, pf.read_row_group(k))
-    return h.hexdigest()
 
 
 def _canonical(value):

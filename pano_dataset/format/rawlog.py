@@ -16,8 +16,10 @@ from pathlib import Path
 
 import numpy as np
 
+from ..expert.pairs import PAIR_KINDS
+from ..sim.actions import ACTION_NAMES
 from ..sim.pose import Pose2D
-from .features import ACTION_NAMES, PAIR_KINDS, png_bytes
+from .features import png_bytes
 
 TOPICS = {
     "rgb": "/camera/rgb", "depth": "/camera/depth", "calibration": "/camera/calibration",

@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .features import FPS, TASK, features, png_bytes
+from .features import FPS, RGB, TASK, png_bytes
 
 CHUNK_FILES = 1000  # lerobot's chunks_size: files per data/chunk-CCC folder
 # parquet codec of the data files: zstd without dictionaries writes house1's 128² frames 15 %
@@ -37,11 +37,11 @@ def data_file(number: int) -> str:
     return f"data/chunk-{number // CHUNK_FILES:03d}/file-{number % CHUNK_FILES:03d}.parquet"
 
 
-def lerobot_features(kind: str, resolution: int) -> dict:
-    """The full feature dict lerobot stores: the kind's own and lerobot's default columns."""
+def lerobot_features(features: dict) -> dict:
+    """The full feature dict lerobot stores: a kind's own and lerobot's default columns."""
     from lerobot.datasets.utils import DEFAULT_FEATURES
 
-    return {**features(kind, resolution), **DEFAULT_FEATURES}
+    return {**features, **DEFAULT_FEATURES}
 
 
 def _counted_stats(counts: list[np.ndarray], dtype, axis, keepdims: bool, sample_count: int,
@@ -131,8 +131,8 @@ class DataFile:
     ``<name>.partial``, so an interrupted write never looks finished.
     """
 
-    def __init__(self, root: Path, number: int, kind: str, resolution: int,
-                 first_episode: int, first_index: int) -> None:
+    def __init__(self, root: Path, number: int, features: dict, first_episode: int,
+                 first_index: int) -> None:
         import pyarrow.parquet as pq
         from lerobot.datasets.utils import get_hf_features_from_features
 
@@ -142,7 +142,7 @@ class DataFile:
         self.path = self.root / self.rel
         self.partial = self.path.with_name(self.path.name + ".partial")
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        self.features = lerobot_features(kind, resolution)
+        self.features = lerobot_features(features)
         self.schema = get_hf_features_from_features(self.features).arrow_schema
         self._writer = pq.ParquetWriter(self.partial, schema=self.schema, compression=COMPRESSION,
                                         use_dictionary=False)
@@ -153,12 +153,11 @@ class DataFile:
     def add_episode(self, frames: list[dict], pngs: list[bytes] | None = None) -> dict:
         """Append one episode (LeRobot frames as ``features.frame`` makes them; ``pngs``: the
         RGB images already PNG-encoded, else they are encoded here)."""
-        from .manifest import hash_table
+        from ..hashing import hash_table
 
         n = len(frames)
-        rgb_key = "observation.images.rgb"
         if pngs is None:
-            pngs = [png_bytes(f[rgb_key]) for f in frames]
+            pngs = [png_bytes(f[RGB]) for f in frames]
         columns = {k: np.stack([f[k] for f in frames]) for k in frames[0] if k != "task"}
         columns.update({
             "timestamp": np.arange(n) / FPS,  # float64 for the stats, as lerobot's buffer
@@ -204,7 +203,7 @@ class DataFile:
         return pa.Table.from_arrays(arrays, schema=self.schema)
 
     def close(self) -> dict:
-        from ..sizes import file_sha256
+        from ..hashing import file_sha256
 
         self._writer.close()
         os.replace(self.partial, self.path)
@@ -216,8 +215,7 @@ class DataFile:
         self.partial.unlink(missing_ok=True)
 
 
-def write_meta(root: Path, repo_id: str, kind: str, resolution: int, episodes,
-               n_train: int) -> int:
+def write_meta(root: Path, repo_id: str, features: dict, episodes, n_train: int) -> int:
     """``meta/`` for the data files of ``root`` from their episode records (an iterable, in
     episode order), with lerobot's own metadata writer; then the train/test split, which
     lerobot resets: episodes [0, n_train) are train. Returns the number of frames."""
@@ -230,7 +228,7 @@ def write_meta(root: Path, repo_id: str, kind: str, resolution: int, episodes,
     for old in (tmp, root / "meta"):
         if old.exists():
             shutil.rmtree(old)
-    meta = LeRobotDatasetMetadata.create(repo_id, fps=FPS, features=features(kind, resolution),
+    meta = LeRobotDatasetMetadata.create(repo_id, fps=FPS, features=features,
                                          root=tmp, use_videos=False)
     meta.save_episode_tasks([TASK])
     stats, count, frames = None, 0, 0
@@ -252,15 +250,14 @@ def write_meta(root: Path, repo_id: str, kind: str, resolution: int, episodes,
     return frames
 
 
-def write_dataset(root: Path, repo_id: str, kind: str, resolution: int, episodes,
-                  n_train: int) -> int:
+def write_dataset(root: Path, repo_id: str, features: dict, episodes, n_train: int) -> int:
     """A whole dataset in one data file from an iterable of frame lists (for small jobs such
     as ``convert``; builds write one file per shard). Returns the number of frames."""
-    data = DataFile(root, 0, kind, resolution, 0, 0)
+    data = DataFile(root, 0, features, 0, 0)
     try:
         records = [data.add_episode(frames) for frames in episodes]
     except BaseException:
         data.abort()
         raise
     data.close()
-    return write_meta(root, repo_id, kind, resolution, records, n_train)
+    return write_meta(root, repo_id, features, records, n_train)

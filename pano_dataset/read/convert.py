@@ -13,9 +13,11 @@ import struct
 from dataclasses import dataclass
 from pathlib import Path
 
+from ..build.kinds.trajectories import Trajectories, trajectory_frame
+from ..build.staging import locked, staging_dir
 from ..errors import PanoError
-from ..format.features import ACTION_NAMES, trajectory_frame
 from ..format.rawlog import TOPICS
+from ..sim.actions import ACTION_NAMES
 from ..sim.pose import Pose2D
 
 REQUIRED = ("rgb", "depth", "pose", "action")
@@ -100,8 +102,6 @@ def read_episode(path: Path, with_frames: bool = True) -> Episode:
 def convert(raw_dir: Path, out: Path, repo_prefix: str = "pano", name: str | None = None,
             log=print) -> Path:
     """Rebuild ``<env>-trajectories`` under ``out`` from the ``*.mcap`` files of ``raw_dir``."""
-    from ..format.writer import write_dataset
-
     raw_dir = Path(raw_dir)
     if not raw_dir.is_dir():
         raise PanoError(f"{raw_dir}: no such folder")
@@ -117,10 +117,24 @@ def convert(raw_dir: Path, out: Path, repo_prefix: str = "pano", name: str | Non
     if shape[0] != shape[1]:
         raise PanoError(f"{first.path}: images must be square, got {shape[1]}x{shape[0]}")
     env = name or episodes[0].env
-    root = Path(out) / f"{env}-trajectories"
+    kind = Trajectories.name
+    repo_id, root = f"{repo_prefix}/{env}-{kind}", Path(out) / f"{env}-{kind}"
+    with locked([root]):
+        frames = _convert(raw_dir, paths, episodes, first, shape, repo_id, root)
+    log(f"{repo_id}: {len(episodes)} episodes, {frames:,} frames "
+        f"from {len(paths)} files at {root}")
+    return root
+
+
+def _convert(raw_dir: Path, paths: list[Path], episodes: list[Episode], first: Episode,
+             shape: tuple, repo_id: str, root: Path) -> int:
+    """Write the dataset into its staging folder (the build's), then rename it to ``root``;
+    the caller holds the root's lock. Returns the number of frames."""
+    from ..format.writer import write_dataset
+
     if root.exists():
         raise PanoError(f"{root} exists; remove it or choose another --out")
-    staging = root.parent / f".{root.name}.partial"
+    staging = staging_dir(root)
     if staging.exists():
         shutil.rmtree(staging)
     staging.parent.mkdir(parents=True, exist_ok=True)
@@ -135,8 +149,8 @@ def convert(raw_dir: Path, out: Path, repo_prefix: str = "pano", name: str | Non
                    for f in e.frames]
 
     try:
-        frames = write_dataset(staging, f"{repo_prefix}/{env}-trajectories", "trajectories",
-                               shape[0], frames_of(), sum(e.split == "train" for e in episodes))
+        frames = write_dataset(staging, repo_id, Trajectories().features(shape[0]), frames_of(),
+                      sum(e.split == "train" for e in episodes))
     except BaseException:
         shutil.rmtree(staging, ignore_errors=True)  # nothing half-written is left behind
         raise
@@ -144,6 +158,4 @@ def convert(raw_dir: Path, out: Path, repo_prefix: str = "pano", name: str | Non
     (staging / "pano" / "converted_from.json").write_text(json.dumps(
         {"raw_dir": str(raw_dir.resolve()), "files": [p.name for p in paths]}, indent=2))
     staging.rename(root)
-    log(f"{repo_prefix}/{env}-trajectories: {len(episodes)} episodes, {frames:,} frames from "
-        f"{len(paths)} files at {root}")
-    return root
+    return frames

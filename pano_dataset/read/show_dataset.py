@@ -18,7 +18,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from ..errors import PanoError
-from ..format.features import PAIR_KINDS
+from ..expert.pairs import PAIR_KINDS
 from ..format.manifest import EPISODES, read_manifest
 from .info import describe, find_roots, table
 

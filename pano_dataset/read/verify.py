@@ -7,7 +7,7 @@ import json
 from pathlib import Path
 
 from ..format.manifest import MANIFEST, read_manifest
-from ..sizes import file_sha256
+from ..hashing import file_sha256
 
 
 def _files(root: Path, manifest: dict) -> list[str]:

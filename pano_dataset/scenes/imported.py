@@ -23,8 +23,9 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import PanoError
+from ..hashing import files_sha256, json_sha256
 from .mesh import atomic_write, write_png
-from .sources import ImportOptions, cache_folder, check_file, digest, sources_sha256
+from .sources import ImportOptions, cache_folder, check_file
 from .spec import LOCAL, Occupancy, Rect
 
 IMPORT_VERSION = "pano-mesh-1"
@@ -91,7 +92,7 @@ class MeshScene:
     @property
     def sha256(self) -> str:
         """Covers the source files, the up axis, the scale and the floor (not the name)."""
-        return digest({"generator": IMPORT_VERSION, "sources": self.source["sha256"],
+        return json_sha256({"generator": IMPORT_VERSION, "sources": self.source["sha256"],
                        "up_axis": self.source["options"]["up_axis"],
                        "scale": self.source["options"]["scale"],
                        "floor_z": round(self.floor.z, 4)})
@@ -272,8 +273,8 @@ def load_mesh(path: Path, options: ImportOptions, name: str) -> MeshScene:
     path = Path(path).absolute()
     check_file(path)
     files = source_files(path)
-    sha, each = sources_sha256(files, path.parent)
-    key = digest({"generator": IMPORT_VERSION, "sources": sha, "up_axis": options.up_axis,
+    sha, each = files_sha256(files, path.parent)
+    key = json_sha256({"generator": IMPORT_VERSION, "sources": sha, "up_axis": options.up_axis,
                   "scale": options.scale})
     folder = cache_folder(path, key)
     meta_path = folder / "meta.json"

@@ -18,7 +18,8 @@ import numpy as np
 from scipy import ndimage
 
 from ..errors import PanoError
-from .sources import ImportOptions, check_file, sources_sha256
+from ..hashing import files_sha256
+from .sources import ImportOptions, check_file
 from .spec import Box, Scene
 from .textures import Material
 
@@ -177,7 +178,7 @@ def load_rosmap(path: Path, options: ImportOptions, name: str) -> Scene:
     ii, jj = np.nonzero(free | wall)
     (x0, y0), (x1, y1) = xy(ii.min(), ii.max() + 1, jj.min(), jj.max() + 1)
     boxes.append(Box((x0, y0, h), (x1, y1, h + 0.05), 0, "ceiling", 3.0, "-z"))
-    sha, each = sources_sha256([path, fields["image"]], path.parent)
+    sha, each = files_sha256([path, fields["image"]], path.parent)
     source = {"path": str(path), "format": "ros-map", "sha256": sha, "files": each,
               "options": {"wall_height": h}}
     summary = (f"ROS map, {cols}x{rows} cells of {res} m: {n_free} free "

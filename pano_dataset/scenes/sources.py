@@ -1,10 +1,8 @@
-"""What imported environments share: their options, source files and hashes, dataset names
-and the conversion cache beside the source file."""
+"""What imported environments share: their options, source files, dataset names and the
+conversion cache beside the source file."""
 
 from __future__ import annotations
 
-import hashlib
-import json
 import os
 import re
 from dataclasses import asdict, dataclass
@@ -12,7 +10,6 @@ from pathlib import Path
 
 from ..errors import PanoError
 from ..paths import cache_dir
-from ..sizes import file_sha256
 
 MESH_SUFFIXES = (".obj", ".glb", ".gltf", ".ply")
 MAP_SUFFIXES = (".yaml", ".yml")
@@ -82,20 +79,6 @@ def check_name(name: str) -> str:
         raise PanoError(f"invalid --name {name!r}: use letters, digits, '-', '_' or '.', "
                         "starting with a letter or digit")
     return name
-
-
-def sources_sha256(files: list[Path], base: Path) -> tuple[str, dict[str, str]]:
-    """One hash over the source files (by path relative to ``base``) and each one's hash."""
-    each = {f.relative_to(base).as_posix() if f.is_relative_to(base) else str(f): file_sha256(f)
-            for f in files}
-    text = json.dumps(each, sort_keys=True)
-    return hashlib.sha256(text.encode()).hexdigest(), each
-
-
-def digest(value) -> str:
-    """sha256 of a JSON value in canonical form."""
-    text = json.dumps(value, sort_keys=True, separators=(",", ":"))
-    return hashlib.sha256(text.encode()).hexdigest()
 
 
 def cache_folder(path: Path, key: str) -> Path:

@@ -2,13 +2,12 @@
 
 from __future__ import annotations
 
-import hashlib
-import json
 import math
 from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..hashing import json_sha256
 from .textures import Material
 
 Rect = tuple[float, float, float, float]  # x0, y0, x1, y1 in metres
@@ -130,8 +129,7 @@ class Scene:
     def sha256(self) -> str:
         """Content hash of the scene description (geometry, texture recipes, generator version;
         an imported scene's source hashes and options, not its path)."""
-        text = json.dumps(self.to_dict(), sort_keys=True, separators=(",", ":"))
-        return hashlib.sha256(text.encode()).hexdigest()
+        return json_sha256(self.to_dict())
 
     def occupancy(self, z_lo: float, z_hi: float, resolution: float) -> Occupancy:
         """Floors give support, boxes overlapping the band ``z_lo < z < z_hi`` block."""

@@ -125,7 +125,7 @@ class NavMap:
         return [Pose2D(float(x), float(y), float(a)) for x, y, a in zip(xs, ys, yaws, strict=True)]
 
     # ------------------------------------------------------------------ planning
-    def costmap(self, weight: float = 4.0, falloff: float = 0.5) -> np.ndarray:
+    def costmap(self, weight: float, falloff: float) -> np.ndarray:
         """Per-cell travel cost for the planner: 1 in the open, rising to ``1 + weight`` at the
         edge of free space over ``falloff`` metres; ``inf`` where the robot may not be.
         Computed once per (weight, falloff): every goal's planner shares it (read-only)."""

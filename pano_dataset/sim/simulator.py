@@ -14,7 +14,6 @@ import os
 import pkgutil
 import sys
 from dataclasses import dataclass
-from enum import IntEnum
 
 import numpy as np
 
@@ -22,6 +21,7 @@ from ..errors import PanoError
 from ..scenes import SceneLike
 from ..scenes.mesh import export_obj
 from ..scenes.spec import Scene
+from .actions import Action
 from .collision import COLLISION_KINDS, BoxCollider, GridCollider
 from .navmap import RESOLUTION as GRID_RESOLUTION  # mesh scans collide with the map's grid
 from .pose import Pose2D
@@ -46,15 +46,8 @@ def _quiet_stdout():
 RENDERERS = ("auto", "tiny", "egl")
 NEAR, FAR = 0.02, 100.0  # clip planes (m); depth outside the robot's range reads 0
 COLLISION_SUBSTEP = 0.05  # forward moves are checked every 5 cm
-
-
-class Action(IntEnum):
-    """The paper's discrete actions (``stop`` ends an episode). The order is the one-hot order."""
-
-    FORWARD = 0
-    LEFT = 1
-    RIGHT = 2
-    STOP = 3
+PANORAMA_VIEWS = 8  # views of a goal panorama, 360/8 = 45 degrees apart (the paper's)
+RESOLUTIONS = (16, 1024)  # smallest and largest square image side, in pixels
 
 
 @dataclass(frozen=True)
@@ -90,9 +83,12 @@ def resolve_renderer(renderer: str) -> str:
 
 
 def check_resolution(resolution: int) -> int:
+    """``resolution`` if it is an image side pano renders (``RESOLUTIONS``), else a
+    ``PanoError``."""
+    lo, hi = RESOLUTIONS
     if isinstance(resolution, bool) or not isinstance(resolution, int) or not (
-            8 <= resolution <= 2048):
-        raise PanoError(f"resolution must be an integer in [8, 2048], got {resolution!r}")
+            lo <= resolution <= hi):
+        raise PanoError(f"--resolution must be an integer in [{lo}, {hi}], got {resolution!r}")
     return resolution
 
 
@@ -236,12 +232,12 @@ class Simulator:
                                       rgbaColor=[1, 1, 1, 1.0 if visible[k] else 0.0])
         self._shown = visible
 
-    def panorama(self, pose: Pose2D | None = None, views: int = 8) -> list[RGBD]:
+    def panorama(self, pose: Pose2D | None = None, views: int = PANORAMA_VIEWS) -> list[RGBD]:
         """``views`` frames at the pose (see ``panorama_poses``)."""
         return [self.render(p) for p in panorama_poses(pose or self.pose, views)]
 
 
-def panorama_poses(pose: Pose2D, views: int = 8) -> list[Pose2D]:
+def panorama_poses(pose: Pose2D, views: int = PANORAMA_VIEWS) -> list[Pose2D]:
     """The first view at the pose's heading, then every 360/views degrees counter-clockwise
     (8 views: 45 degrees apart, as the paper's goal panoramas)."""
     return [pose.turned(2 * math.pi * k / views) for k in range(views)]
