@@ -88,7 +88,7 @@ def cmd_show(args: argparse.Namespace) -> int:
 
 
 def _show_dataset(path: Path, out: str | None) -> int:
-    from .read.show_dataset import show_dataset
+    from .read.show import show_dataset
 
     if out and Path(out).suffix.lower() == ".png":
         raise PanoError(f"--out must name a folder for a dataset PATH, got {out}")
