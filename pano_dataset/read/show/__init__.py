@@ -14,13 +14,12 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from .draw import draw
-from .select import environments, select
+from . import draw, select
 
 
 def show_dataset(path: Path, out: Path | None = None) -> list[Path]:
     """Every picture of every environment built under ``path`` (a root or a folder of
     roots), written to ``out`` (default: ``<env>-show/``, the first env's name)."""
-    envs = environments(path)
+    envs = select.environments(path)
     out = out or Path(f"{next(iter(envs))}-show")
-    return [p for env, roots in envs.items() for p in draw(select(env, roots), out)]
+    return [p for env, roots in envs.items() for p in draw.draw(select.select(env, roots), out)]
