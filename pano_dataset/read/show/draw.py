@@ -8,12 +8,15 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ...format.features import PAIR_KINDS
 from ..info import table
-from .select import Selection
+
+if TYPE_CHECKING:  # annotations only: drawing needs neither pyarrow nor the roots
+    from .select import Selection
 
 SPLIT_COLOURS = {"train": "tab:blue", "test": "tab:orange"}
 PAIR_COLOURS = {"positive": "tab:green", "hard_negative": "tab:red", "easy_negative": "0.45"}
