@@ -30,12 +30,16 @@ import numpy as np
 
 from pano_dataset.build.config import STARTS_PER_GOAL, BuildConfig, default_workers
 from pano_dataset.build.executor import LocalExecutor
-from pano_dataset.build.jobs import open_raw_log, plan_goal, world
+from pano_dataset.build.jobs import open_raw_log
+from pano_dataset.build.kinds import get_kind, kinds_for
+from pano_dataset.build.kinds.trajectories import plan_goal, trajectory_frame
 from pano_dataset.build.run import build
+from pano_dataset.build.world import world
 from pano_dataset.expert.trajectories import execute
-from pano_dataset.format.features import ACTION_NAMES, FRAME_NS, png_bytes, trajectory_frame
+from pano_dataset.format.features import FRAME_NS, STATE, png_bytes
 from pano_dataset.format.writer import DataFile
 from pano_dataset.scenes import BUILTIN, load_scene
+from pano_dataset.sim.actions import ACTION_NAMES
 from pano_dataset.sim.pose import Pose2D
 
 
@@ -54,7 +58,7 @@ def split(env: str, goals: int, resolution: int, mine: range) -> dict:
     """Seconds per stage for the goals ``mine`` of a ``goals``-goal config, in this process,
     and the frame count."""
     config = config_for(env, goals, resolution)
-    _, _, sim, _ = world(config)
+    sim = world(config).sim
     t = dict.fromkeys(STAGES, 0.0)
     trajectories = []
     for g in mine:
@@ -67,7 +71,7 @@ def split(env: str, goals: int, resolution: int, mine: range) -> dict:
         t["collide"] += time.perf_counter() - t0
     t["plan"] -= t["collide"]
     with tempfile.TemporaryDirectory() as tmp:
-        data = DataFile(Path(tmp), 0, "trajectories", resolution, 0, 0)
+        data = DataFile(Path(tmp), 0, get_kind("trajectories").features(resolution), 0, 0)
         for k, tr in enumerate(trajectories):
             t0 = time.perf_counter()
             views = [sim.render(p) for p in tr.poses]
@@ -95,7 +99,7 @@ def split(env: str, goals: int, resolution: int, mine: range) -> dict:
 
 
 def _render_poses(config: BuildConfig, poses: np.ndarray) -> int:
-    _, _, sim, _ = world(config)
+    sim = world(config).sim
     for x, y, yaw in poses:
         sim.render(Pose2D(float(x), float(y), float(yaw)))
     return len(poses)
@@ -105,9 +109,9 @@ def _stored_poses(config: BuildConfig) -> np.ndarray:
     import pyarrow as pa
     import pyarrow.parquet as pq
 
-    tables = [pq.read_table(p, columns=["observation.state"]) for kind in config.kinds()
-              for p in sorted((config.root(kind) / "data").rglob("*.parquet"))]
-    return np.stack(pa.concat_tables(tables)["observation.state"].to_numpy(zero_copy_only=False))
+    tables = [pq.read_table(p, columns=[STATE]) for kind in kinds_for(config)
+              for p in sorted((config.root(kind.name) / "data").rglob("*.parquet"))]
+    return np.stack(pa.concat_tables(tables)[STATE].to_numpy(zero_copy_only=False))
 
 
 def pair_sampling(env: str, goals: int, resolution: int, pairs: int) -> tuple[float, float]:
@@ -115,17 +119,19 @@ def pair_sampling(env: str, goals: int, resolution: int, pairs: int) -> tuple[fl
     ``goals`` goals, in this process."""
     from collections import Counter
 
-    from pano_dataset.build.jobs import pairs_rng
+    from pano_dataset.build.shards import share
+    from pano_dataset.build.world import STREAM_PAIRS, seeded
     from pano_dataset.expert.pairs import sample_pairs
 
     config = config_for(env, goals, resolution, pairs=pairs)
-    _, navmap, sim, goal_set = world(config)
+    w = world(config)
     t0 = time.perf_counter()
-    drawn = [p for g, n in enumerate(config.per_goal(pairs))
-             for p in sample_pairs(navmap, goal_set[g].pose, n, pairs_rng(config, g), Counter())]
+    drawn = [p for g, n in enumerate(share(pairs, goals))
+             for p in sample_pairs(w.navmap, w.goals[g].pose, n, seeded(config, STREAM_PAIRS, g),
+                                   Counter())]
     t1 = time.perf_counter()
     for p in drawn[:200]:
-        sim.render(p.pose)
+        w.sim.render(p.pose)
     t2 = time.perf_counter()
     return 1000 * (t1 - t0) / len(drawn), 1000 * (t2 - t1) / min(200, len(drawn))
 

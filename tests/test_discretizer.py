@@ -1,10 +1,11 @@
+import dataclasses
 import math
 
 import numpy as np
 import pytest
 
 from pano_dataset.expert.discretizer import discretize
-from pano_dataset.expert.planner import GoalPlanner, resample
+from pano_dataset.expert.planner import PLANNER, GoalPlanner, resample
 from pano_dataset.sim.actions import Action
 from pano_dataset.sim.navmap import NavMap
 from pano_dataset.sim.pose import Pose2D
@@ -96,3 +97,29 @@ def test_resample_spacing():
     pts = resample(np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 0.5]]))
     steps = np.linalg.norm(np.diff(pts, axis=0), axis=1)
     assert steps.max() <= 0.0101 and pts[-1] == pytest.approx([1.0, 0.5])
+
+
+def test_every_planner_parameter_reaches_the_planner():
+    """The config hash covers weight and falloff: each must change the expert's path (a wall
+    penalty of 0 hugs the door jamb, the default keeps off it), and factor its grid."""
+    blocked = np.zeros((400, 800), bool)
+    blocked[:6], blocked[-6:], blocked[:, :6], blocked[:, -6:] = True, True, True, True
+    blocked[:, 394:406] = True
+    blocked[100:300, 394:406] = False  # a 2 m door: room to keep off its jambs
+    navmap = NavMap.from_blocked(blocked, (0.0, 0.0), ROBOT, 0.01)
+    start, goal = (1.0, 0.7), (7.0, 0.7)
+
+    def path(**changed):
+        params = dataclasses.replace(PLANNER, **changed)
+        planner = GoalPlanner(navmap, goal, params)
+        assert planner.factor == params.factor
+        return planner.plan([start])[0]
+
+    default = path()
+    # through the door's middle by default; with no wall penalty, along its lower jamb
+    def lowest_in_door(p):
+        return p.waypoints[np.abs(p.waypoints[:, 0] - 4.0) < 0.06][:, 1].min()
+
+    assert lowest_in_door(path(weight=0.0)) < lowest_in_door(default) - 0.2
+    assert lowest_in_door(path(falloff=0.05)) < lowest_in_door(default) - 0.2
+    assert path(factor=5).length != default.length
