@@ -1,6 +1,6 @@
 """Waypoints -> the paper's discrete actions (forward 0.1 m, left/right 10 degrees, stop).
 
-The rule, from the paper and DESIGN.md: look 25 waypoints (25 cm) ahead; turn toward that
+The rule, as we read the paper (docs/expert-trajectories.md): look 25 waypoints (25 cm) ahead; turn toward that
 target while it is more than 20 degrees off the heading; otherwise drive forward while it is
 farther than one step (0.1 m); when it is reached, look further ahead, and stop at the last
 waypoint. Two refinements: a target within one step counts as reached whatever its bearing

@@ -1,6 +1,6 @@
 """MCAP raw logs: what the simulated robot saw and did, in Foxglove's protobuf schemas.
 
-One ``RawLogWriter`` writes one file: topics as DESIGN.md fixes them, zstd chunks, log time
+One ``RawLogWriter`` writes one file: topics as docs/raw-logs.md lists them (``TOPICS``), zstd chunks, log time
 = simulated time (so the same frames give the same bytes), written to ``<name>.partial`` and
 renamed only once finished, so a killed writer never leaves a file that looks complete.
 Depth is RawImage ``16UC1`` in millimetres, exactly the dataset's uint16 values.
