@@ -6,6 +6,7 @@ import json
 from pathlib import Path
 
 from ..errors import PanoError
+from ..format.features import RGB
 from ..format.manifest import read_manifest
 from ..sizes import dir_size, human_size
 
@@ -34,7 +35,7 @@ def describe(root: Path) -> dict:
     except (OSError, json.JSONDecodeError) as exc:
         raise PanoError(f"{root / 'meta' / 'info.json'}: unreadable ({exc})") from None
     manifest = read_manifest(root) or {}
-    image = info.get("features", {}).get("observation.images.rgb", {})
+    image = info.get("features", {}).get(RGB, {})
     return {
         "root": str(root), "repo_id": manifest.get("repo_id"), "kind": manifest.get("kind"),
         "env": manifest.get("env"), "dataset_version": manifest.get("dataset_version"),

@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+from ..format.features import GOAL_INDEX
 from ..format.manifest import MANIFEST, read_manifest
 from ..hashing import file_sha256
 
@@ -124,7 +125,7 @@ def _references(root: Path, manifest: dict) -> list[str]:
     bad = set()
     for path in sorted((root / "data").glob("*/*.parquet")):
         try:
-            values = pq.read_table(path, columns=["goal.index"])["goal.index"].to_pylist()
+            values = pq.read_table(path, columns=[GOAL_INDEX])[GOAL_INDEX].to_pylist()
         except Exception:  # noqa: BLE001 - reported by the metadata check
             continue
         bad |= {g for g in values if not 0 <= g < goals}

@@ -20,14 +20,24 @@ class RobotConfig:
     """
 
     base_diameter: float = 0.56
+    """Metres: the round base; the navigation map keeps its centre this wide (and a margin)
+    off anything in its height band."""
     height: float = 1.1
+    """Metres: anything lower than this (and above ``ground_clearance``) is an obstacle."""
     camera_height: float = 1.05
+    """Metres above the floor of the camera (and of the goal-in-sight test of goal pairs)."""
     fov_deg: float = 90.0
+    """Horizontal (= vertical: square images) field of view, degrees."""
     depth_min: float = 0.1
+    """Metres: nearer depth reads 0 (no return)."""
     depth_max: float = 10.0
+    """Metres: farther depth reads 0 (no return); at most 65.535 (uint16 millimetres)."""
     forward_step: float = 0.1
+    """Metres of one ``forward`` action (the paper's 0.1 m)."""
     turn_step_deg: float = 10.0
+    """Degrees of one ``left`` / ``right`` action (the paper's 10)."""
     ground_clearance: float = 0.02
+    """Metres: what is lower than this (a rug, a threshold) does not block the robot."""
 
     def __post_init__(self) -> None:
         positive = ("base_diameter", "height", "camera_height", "fov_deg", "depth_max",
