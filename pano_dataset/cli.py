@@ -7,6 +7,7 @@ input errors answer at once. User mistakes raise ``PanoError``: one line, exit c
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from pathlib import Path
 
@@ -190,6 +191,8 @@ def build_parser() -> argparse.ArgumentParser:
         prog="pano-dataset",
         description="Build imitation-learning datasets for panoramic target-driven navigation.")
     parser.add_argument("--version", action="version", version=f"pano-dataset {__version__}")
+    parser.add_argument("--debug", action="store_true", help="show the traceback of an error "
+                        "caught in reading a file (the same as PANO_DEBUG=1)")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
     p = sub.add_parser("envs", help="list the built-in environments")
@@ -280,6 +283,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    if args.debug:
+        os.environ["PANO_DEBUG"] = "1"  # inherited by the build's workers
     try:
         return args.func(args)
     except PanoError as exc:

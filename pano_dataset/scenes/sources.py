@@ -112,6 +112,22 @@ def cache_folder(path: Path, key: str) -> Path:
     return cache_dir() / "imports" / name
 
 
+def debug() -> bool:
+    """True under ``PANO_DEBUG=1`` (``pano-dataset --debug`` sets it): an exception caught in
+    reading a user's file is then raised with its traceback, not turned into a one-line error
+    or a fallback."""
+    return os.environ.get("PANO_DEBUG", "") not in ("", "0")
+
+
+def caught(exc: Exception) -> str:
+    """One line describing an exception a library raised on a user's file (its type and the
+    first line of its message); under ``debug()`` the exception is raised again instead."""
+    if debug():
+        raise exc
+    text = str(exc).strip()
+    return f"{type(exc).__name__}: {text.splitlines()[0]}" if text else type(exc).__name__
+
+
 def check_file(path: Path) -> None:
     """Refuse a path that is not a readable file."""
     if not path.is_file():
