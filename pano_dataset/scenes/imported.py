@@ -9,14 +9,20 @@ spatial tiles of ``TILE`` metres (and those into chunks of at most ``MAX_FACES``
 simulator skips the bodies outside the camera's view frustum. Bodies are written as OBJ +
 MTL + PNG into a cache folder beside the scan, keyed by the hash of its files and the import
 options (files written atomically, ``meta.json`` last).
+
+Every trimesh call on the user's file is guarded: a file it cannot read is a one-line
+``PanoError``; a colour, material or texture it cannot give makes the mesh flat-coloured
+(``FALLBACK_RGB`` where no colour is known), said in one warning line per scene.
 """
 
 from __future__ import annotations
 
 import io
 import json
+import logging
 import math
 import warnings
+from collections import Counter
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -24,10 +30,12 @@ import numpy as np
 
 from ..errors import PanoError
 from .mesh import atomic_write, write_png
-from .sources import ImportOptions, cache_folder, check_file, digest, sources_sha256
+from .sources import ImportOptions, cache_folder, caught, check_file, debug, digest, sources_sha256
 from .spec import LOCAL, Occupancy, Rect
 
 IMPORT_VERSION = "pano-mesh-1"
+CACHE_VERSION = 2  # of the cache folder's layout (2: meta.json holds the import's warning)
+FALLBACK_RGB = (102, 102, 102)  # a mesh whose file gives no usable colour (trimesh's default)
 MAX_FACES = 40_000  # per body: 3 vertices per triangle stays below pybullet's 131,072
 TILE = 2.0  # m: side of the spatial tiles a large material is cut into
 UP_FACING = 0.87  # normal z of a surface the robot can stand on (within 30 degrees of level)
@@ -36,6 +44,8 @@ MIN_FLOOR_AREA = 1.0  # m² of level surface that makes a floor
 MIN_STOREY = 1.8  # m: levels closer than this to a larger one are furniture, not floors
 BIN = 0.02  # m: height histogram bin of the floor detection
 PAD = 0.5  # m of map around the floor
+
+log = logging.getLogger(__name__)
 
 
 @dataclass(frozen=True)
@@ -241,13 +251,11 @@ def source_files(path: Path) -> list[Path]:
     files = [path]
     suffix = path.suffix.lower()
     if suffix == ".obj":
-        for line in _lines(path):
-            if line.startswith("mtllib "):
-                mtl = path.parent / line.split(None, 1)[1].strip()
-                if mtl.is_file():
-                    files.append(mtl)
-                    files += [mtl.parent / ln.split()[-1] for ln in _lines(mtl)
-                              if ln.startswith("map_") and len(ln.split()) > 1]
+        for mtl in _mtl_libraries(path):
+            if mtl.is_file():
+                files.append(mtl)
+                files += [mtl.parent / ln.split()[-1] for ln in _lines(mtl)
+                          if ln.startswith("map_") and len(ln.split()) > 1]
     elif suffix == ".gltf":
         try:
             doc = json.loads(path.read_text())
@@ -267,21 +275,62 @@ def _lines(path: Path) -> list[str]:
         return []
 
 
+def _mtl_libraries(obj: Path) -> list[Path]:
+    """The MTL files an OBJ names (``mtllib``), whether they exist or not."""
+    return [obj.parent / ln.split(None, 1)[1].strip() for ln in _lines(obj)
+            if ln.startswith("mtllib ") and len(ln.split(None, 1)) > 1]
+
+
+@dataclass
+class Mtl:
+    """What an OBJ's MTL libraries say, to tell why a material lost its colour (trimesh gives
+    a material without ``Kd`` its default grey and drops a texture it cannot read)."""
+
+    kd: dict[str, bool] = field(default_factory=dict)  # material name: has a Kd colour
+    texture: dict[str, str] = field(default_factory=dict)  # material name: its map_Kd file
+    missing: list[str] = field(default_factory=list)  # libraries named but not found
+
+
+def read_mtl(path: Path) -> Mtl:
+    """The MTL facts of an OBJ (empty for other formats)."""
+    mtl = Mtl()
+    if path.suffix.lower() != ".obj":
+        return mtl
+    for library in _mtl_libraries(path):
+        if not library.is_file():
+            mtl.missing.append(library.name)
+            continue
+        name = None
+        for line in _lines(library):
+            key, _, value = line.partition(" ")
+            key, value = key.lower(), value.strip()
+            if key == "newmtl":
+                name = value
+                mtl.kd[name] = False
+            elif name is not None and key == "kd":
+                mtl.kd[name] = True
+            elif name is not None and key == "map_kd" and value:
+                mtl.texture[name] = value.split()[-1]
+    return mtl
+
+
 def load_mesh(path: Path, options: ImportOptions, name: str) -> MeshScene:
     """The scan at ``path`` on the floor the options pick, converted (or found in the cache)."""
     path = Path(path).absolute()
     check_file(path)
     files = source_files(path)
     sha, each = sources_sha256(files, path.parent)
-    key = digest({"generator": IMPORT_VERSION, "sources": sha, "up_axis": options.up_axis,
-                  "scale": options.scale})
+    key = digest({"generator": IMPORT_VERSION, "cache": CACHE_VERSION, "sources": sha,
+                  "up_axis": options.up_axis, "scale": options.scale})
     folder = cache_folder(path, key)
     meta_path = folder / "meta.json"
-    if meta_path.is_file():
+    if meta_path.is_file() and not debug():  # under debug, convert again to show what failed
         meta = json.loads(meta_path.read_text())
         triangles = np.load(folder / "triangles.npy")
     else:
         triangles, meta = _convert(path, options, folder)
+    if meta["warning"]:
+        log.warning(meta["warning"])
     floors = [Floor(*f) for f in meta["floors"]]
     floor = _choose_floor(path, triangles, floors, options)
     source = {"path": str(path), "format": path.suffix.lower().lstrip("."), "sha256": sha,
@@ -310,22 +359,38 @@ def _choose_floor(path: Path, triangles: np.ndarray, floors: list[Floor],
     return floors[k]
 
 
-def _read(path: Path) -> list:
-    """The scan's triangle meshes with their transforms applied (trimesh)."""
+def _read(path: Path) -> tuple[list, str | None]:
+    """The scan's triangle meshes with their transforms applied (trimesh; every instance of
+    a mesh the scene graph places more than once), and why their materials were not read
+    (None where they were): an OBJ or PLY whose materials fail is read again without them."""
     import trimesh
 
-    try:
+    def load(**kwargs) -> tuple[list, int]:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            loaded = trimesh.load(str(path), force="scene", process=False)
-            meshes = [g for g in loaded.dump() if isinstance(g, trimesh.Trimesh)]
+            geometry = trimesh.load(str(path), force="scene", process=False, **kwargs).dump()
+            meshes = [g for g in geometry if isinstance(g, trimesh.Trimesh) and len(g.faces)]
+            points = sum(len(g.vertices) for g in geometry if isinstance(g, trimesh.PointCloud))
+        return meshes, points
+
+    unread = None
+    try:
+        meshes, points = load()
     except Exception as exc:  # trimesh raises many kinds on a bad file
-        detail = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-        raise PanoError(f"{path}: cannot read this mesh ({detail})") from None
-    meshes = [m for m in meshes if len(m.faces)]
+        detail = caught(exc)
+        refusal = PanoError(f"{path}: cannot read this mesh ({detail})")
+        if path.suffix.lower() not in (".obj", ".ply"):  # trimesh skips materials of these
+            raise refusal from None
+        try:
+            meshes, points = load(skip_materials=True)
+        except Exception:  # the geometry fails too: the first failure says why
+            raise refusal from None
+        unread = f"materials not readable ({detail})"
     if not meshes:
-        raise PanoError(f"{path}: the mesh has no triangles")
-    return meshes
+        hint = (f" (a point cloud of {points:,} points: reconstruct a surface mesh from it "
+                "first, e.g. by Poisson reconstruction)" if points else "")
+        raise PanoError(f"{path}: the mesh has no triangles{hint}")
+    return meshes, unread
 
 
 def _transform(vertices: np.ndarray, options: ImportOptions) -> np.ndarray:
@@ -335,45 +400,113 @@ def _transform(vertices: np.ndarray, options: ImportOptions) -> np.ndarray:
     return v * options.scale
 
 
-def _texture(mesh) -> tuple[np.ndarray, np.ndarray] | None:
-    """(RGB image, UV per vertex) of a textured mesh, else None."""
+def _look(mesh, mtl: Mtl, unread: str | None
+          ) -> tuple[tuple[np.ndarray, np.ndarray] | None, np.ndarray | None, str | None]:
+    """How a mesh is drawn: its texture (RGB image, UV per vertex), else a colour per
+    triangle; and why it fell back to a flat colour (None where it did not). ``unread``: why
+    the file was read without its materials (every mesh is then ``FALLBACK_RGB``)."""
+    if unread:
+        return None, _flat(FALLBACK_RGB, len(mesh.faces)), unread
+    textured, lost = _texture(mesh, mtl)
+    if textured is not None:
+        return textured, None, None
+    return None, *_face_colours(mesh, mtl, lost)
+
+
+def _flat(rgb, n: int) -> np.ndarray:
+    return np.tile(np.asarray(rgb, np.uint8)[:3], (n, 1))
+
+
+def _texture(mesh, mtl: Mtl) -> tuple[tuple[np.ndarray, np.ndarray] | None, str | None]:
+    """(RGB image, UV per vertex) of a textured mesh, else None; and why the texture its
+    material names could not be used (None where it names none, or it could)."""
     from trimesh.visual import TextureVisuals
 
-    visual = mesh.visual
-    if not isinstance(visual, TextureVisuals) or visual.uv is None:
-        return None
-    material = visual.material
-    image = getattr(material, "image", None) or getattr(material, "baseColorTexture", None)
-    if image is None or len(visual.uv) != len(mesh.vertices):
-        return None
-    return np.asarray(image.convert("RGB")), np.asarray(visual.uv, np.float64)
+    try:
+        visual = mesh.visual
+        if not isinstance(visual, TextureVisuals):
+            return None, None
+        material, uv = visual.material, visual.uv
+        image = getattr(material, "image", None) or getattr(material, "baseColorTexture", None)
+        name = getattr(material, "name", None)
+    except Exception as exc:
+        return None, f"unreadable material ({caught(exc)})"
+    texture = f"texture {mtl.texture[name]!r}" if name in mtl.texture else "its texture"
+    if image is None:
+        return None, f"{texture} missing or not decodable" if name in mtl.texture else None
+    if uv is None or len(uv) != len(mesh.vertices):
+        return None, f"{texture} has no UV coordinates"
+    try:
+        rgb = np.asarray(image.convert("RGB"))
+    except Exception as exc:  # PIL decodes lazily: a truncated image fails here
+        return None, f"{texture} not decodable ({caught(exc)})"
+    return (rgb, np.asarray(uv, np.float64)), None
 
 
-def _face_colours(mesh) -> np.ndarray:
-    """RGB per triangle: face or vertex colours (averaged), or the material's colour."""
+def _face_colours(mesh, mtl: Mtl, lost: str | None) -> tuple[np.ndarray, str | None]:
+    """RGB per triangle of a mesh drawn without texture: its face or vertex colours, else its
+    material's colour, else ``FALLBACK_RGB``; and why it fell back to a flat colour (``lost``:
+    why its texture could not be used), None where it did not."""
     from trimesh.visual import TextureVisuals
 
-    visual = mesh.visual
+    n = len(mesh.faces)
+    try:
+        visual = mesh.visual
+        if isinstance(visual, TextureVisuals):
+            name = getattr(visual.material, "name", None)
+            colour = _material_colour(visual.material, mtl.kd.get(name, True))
+        else:
+            colours = np.asarray(visual.face_colors) if visual.defined else None
+    except Exception as exc:
+        return _flat(FALLBACK_RGB, n), f"unreadable colours ({caught(exc)})"
     if isinstance(visual, TextureVisuals):
-        visual = visual.to_color()
-    return np.asarray(visual.face_colors, np.uint8)[:, :3]
+        if colour is None:
+            return _flat(FALLBACK_RGB, n), lost or f"material {name!r} has no Kd"
+        return _flat(colour, n), lost and f"{lost}: drawn in its material's colour"
+    if colours is None:
+        missing = f" (MTL {', '.join(mtl.missing)} not found)" if mtl.missing else ""
+        return _flat(FALLBACK_RGB, n), f"no material or colour{missing}"
+    if colours.shape != (n, 4):
+        return _flat(FALLBACK_RGB, n), f"{colours.shape} face colours for {n} faces"
+    return colours[:, :3].astype(np.uint8), None
+
+
+def _material_colour(material, has_kd: bool):
+    """An OBJ material's ``Kd`` (None where its MTL gives none), a glTF material's base colour
+    (glTF's default, white, where it gives none); None for other materials."""
+    from trimesh.visual.material import PBRMaterial, SimpleMaterial
+
+    if isinstance(material, SimpleMaterial):
+        return material.diffuse if has_kd else None
+    if isinstance(material, PBRMaterial):
+        factor = material.baseColorFactor
+        return (255, 255, 255) if factor is None else factor
+    return None
 
 
 def _convert(path: Path, options: ImportOptions, folder: Path) -> tuple[np.ndarray, dict]:
     """Write the bodies, the triangles and ``meta.json`` (last) into ``folder``."""
-    meshes = _read(path)
+    meshes, unread = _read(path)
+    mtl = read_mtl(path)
     folder.mkdir(parents=True, exist_ok=True)
     triangles, bodies = [], []
     baked_tris, baked_colours = [], []
+    fallbacks, dropped = [], 0
     for mesh in meshes:
         v = _transform(mesh.vertices, options)
         faces = np.asarray(mesh.faces, np.int64)
+        finite = np.isfinite(v[faces]).all((1, 2))
+        dropped += int((~finite).sum())
+        faces = faces[finite]
+        if not len(faces):
+            continue
         tris = v[faces]
         triangles.append(tris.astype(np.float32))
-        textured = _texture(mesh)
+        textured, colours, why = _look(mesh, mtl, unread)
+        fallbacks += [why] if why else []
         if textured is None:
             baked_tris.append(tris)
-            baked_colours.append(_face_colours(mesh))
+            baked_colours.append(colours[finite])
             continue
         image, uv = textured
         png = f"texture-{len(bodies):04d}.png"
@@ -387,11 +520,12 @@ def _convert(path: Path, options: ImportOptions, folder: Path) -> tuple[np.ndarr
             png = f"baked-{len(bodies):04d}.png"
             write_png(folder / png, image)
             bodies.append(_write_body(folder, len(bodies), tris[sel], uvs, png))
+    if not triangles:
+        raise PanoError(f"{path}: the mesh has no triangles with finite vertices")
     triangles = np.concatenate(triangles)
-    if not np.isfinite(triangles).all():
-        raise PanoError(f"{path}: the mesh has non-finite vertices")
     meta = {"generator": IMPORT_VERSION, "bodies": bodies,
-            "floors": [[f.z, f.area] for f in detect_floors(triangles)]}
+            "floors": [[f.z, f.area] for f in detect_floors(triangles)],
+            "warning": _warning(path, len(meshes), fallbacks, dropped)}
 
     def save(tmp: str) -> None:
         with open(tmp, "wb") as f:
@@ -400,6 +534,21 @@ def _convert(path: Path, options: ImportOptions, folder: Path) -> tuple[np.ndarr
     atomic_write(folder / "triangles.npy", save)
     atomic_write(folder / "meta.json", lambda tmp: Path(tmp).write_text(json.dumps(meta)))
     return triangles, meta
+
+
+def _warning(path: Path, meshes: int, fallbacks: list[str], dropped: int) -> str | None:
+    """The one line that says what of the file could not be used (None where all was):
+    meshes drawn in a flat colour and why (the three commonest reasons), dropped triangles."""
+    parts = []
+    if fallbacks:
+        common = Counter(fallbacks).most_common()
+        reasons = "; ".join(f"{why} ({k})" if k > 1 else why for why, k in common[:3])
+        more = f"; {len(common) - 3} more reasons" if len(common) > 3 else ""
+        parts.append(f"{len(fallbacks)} of {meshes} meshes drawn in a flat fallback colour "
+                     f"(RGB {FALLBACK_RGB} unless said otherwise): {reasons}{more}")
+    if dropped:
+        parts.append(f"{dropped:,} triangles with non-finite vertices dropped")
+    return f"{path}: " + "; ".join(parts) if parts else None
 
 
 def _chunks(tris: np.ndarray) -> list[np.ndarray]:
