@@ -46,6 +46,7 @@ BIN = 0.02  # m: height histogram bin of the floor detection
 PAD = 0.5  # m of map around the floor
 
 log = logging.getLogger(__name__)
+_warned: set[Path] = set()  # the conversions whose warning this process has given
 
 
 @dataclass(frozen=True)
@@ -329,7 +330,8 @@ def load_mesh(path: Path, options: ImportOptions, name: str) -> MeshScene:
         triangles = np.load(folder / "triangles.npy")
     else:
         triangles, meta = _convert(path, options, folder)
-    if meta["warning"]:
+    if meta["warning"] and folder not in _warned:  # once, however often the scene is opened
+        _warned.add(folder)
         log.warning(meta["warning"])
     floors = [Floor(*f) for f in meta["floors"]]
     floor = _choose_floor(path, triangles, floors, options)

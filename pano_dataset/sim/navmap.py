@@ -24,6 +24,27 @@ RESOLUTION = 0.01  # m per cell
 MARGIN = 0.02  # extra clearance (m) on top of the robot radius for a free cell
 _EIGHT = np.ones((3, 3), bool)
 SIGHT_BAND = 0.01  # metres above and below the camera height that block the line of sight
+# The most memory one process may spend on a scene's navigation map: building it, drawing it
+# and planning on it take about BYTES_PER_CELL per cell (measured: `show` of a 41 m x 41 m
+# scan, 16.8M cells, peaked at 1.6 GB). A scene over it is refused before anything is
+# allocated: 80M cells, a 90 m x 90 m scene at 1 cm.
+MAP_BUDGET = 8e9  # bytes
+BYTES_PER_CELL = 100
+
+
+def check_budget(scene: SceneLike, resolution: float = RESOLUTION) -> None:
+    """Refuse a scene whose map at ``resolution`` would need more than ``MAP_BUDGET``,
+    estimated from its bounds (plus the 0.5 m the maps pad them by on every side)."""
+    x0, y0, x1, y1 = scene.bounds
+    w, h = (math.ceil((x1 - x0 + 1.0) / resolution), math.ceil((y1 - y0 + 1.0) / resolution))
+    need = w * h * BYTES_PER_CELL
+    if need > MAP_BUDGET:
+        where = scene.source["path"] if scene.source else scene.name
+        raise PanoError(
+            f"{where}: its {resolution * 100:g} cm navigation map would be {w:,} x {h:,} = "
+            f"{w * h / 1e6:,.0f}M cells, about {need / 1e9:,.0f} GB, over pano's budget of "
+            f"{MAP_BUDGET / 1e9:.0f} GB (pano_dataset.sim.navmap.MAP_BUDGET); crop the scene "
+            "to the area to navigate, or give --scale if its units are not metres")
 
 
 @dataclass
@@ -69,6 +90,7 @@ class NavMap:
         """Rasterize a scene (built-in, ROS map or mesh): where it gives floor support and
         nothing is in the robot's height band."""
         robot = robot or RobotConfig()
+        check_budget(scene, resolution)
         occ = scene.occupancy(robot.ground_clearance, robot.height, resolution)
         navmap = cls.from_blocked(occ.solid, occ.origin, robot, resolution, margin)
         eye = scene.occupancy(robot.camera_height - SIGHT_BAND, robot.camera_height + SIGHT_BAND,
