@@ -549,7 +549,7 @@ def _warning(path: Path, meshes: int, fallbacks: list[str], dropped: int) -> str
         parts.append(f"{len(fallbacks)} of {meshes} meshes drawn in a flat fallback colour "
                      f"(RGB {FALLBACK_RGB} unless said otherwise): {reasons}{more}")
     if dropped:
-        parts.append(f"{dropped:,} triangles with non-finite vertices dropped")
+        parts.append(f"{dropped:,} triangle(s) with non-finite vertices dropped")
     return f"{path}: " + "; ".join(parts) if parts else None
 
 
