@@ -1,4 +1,5 @@
-"""Reading a built root in tests: its manifest, pano's episode table and its data columns."""
+"""Test helpers: reading a built root (its manifest, pano's episode table and its data
+columns) and checking the CLI's one-line errors."""
 
 import json
 
@@ -18,3 +19,15 @@ def frames_table(root, columns):
 
 def manifest(root):
     return json.loads((root / "pano" / "manifest.json").read_text())
+
+
+def one_line_error(capsys, args, *needles):
+    """``pano-dataset ARGS`` exits 2 with one line on stderr, no traceback, holding every
+    needle."""
+    from pano_dataset.cli import main
+
+    assert main(args) == 2
+    err = [ln for ln in capsys.readouterr().err.splitlines() if ln.strip()]
+    assert len(err) == 1 and "Traceback" not in err[0], err
+    for needle in needles:
+        assert needle in err[0], err[0]

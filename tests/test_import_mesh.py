@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import scans
+from helpers import one_line_error
 
 from pano_dataset.build.config import KINDS
 from pano_dataset.cli import main
@@ -191,37 +192,29 @@ def test_tiny_build_on_a_scan(files, tmp_path):
     assert main(["verify", str(out)]) == 0
 
 
-def _one_line_error(capsys, args, *needles):
-    assert main(args) == 2
-    err = [ln for ln in capsys.readouterr().err.splitlines() if ln.strip()]
-    assert len(err) == 1 and "Traceback" not in err[0], err
-    for needle in needles:
-        assert needle in err[0], err[0]
-
-
 def test_bad_meshes_are_one_line_errors_naming_the_file(files, tmp_path, capsys):
     show = ["show", "--out", str(tmp_path / "x.png"), "--resolution", "16", "--views", "1"]
-    _one_line_error(capsys, [*show, "--env", str(tmp_path / "gone.obj")], "gone.obj: no such file")
+    one_line_error(capsys, [*show, "--env", str(tmp_path / "gone.obj")], "gone.obj: no such file")
     (tmp_path / "junk.glb").write_bytes(b"not a glb at all" * 10)
-    _one_line_error(capsys, [*show, "--env", str(tmp_path / "junk.glb")],
+    one_line_error(capsys, [*show, "--env", str(tmp_path / "junk.glb")],
                     "junk.glb: cannot read this mesh")
     (tmp_path / "empty.obj").write_text("# nothing\nv 0 0 0\n")
-    _one_line_error(capsys, [*show, "--env", str(tmp_path / "empty.obj")],
+    one_line_error(capsys, [*show, "--env", str(tmp_path / "empty.obj")],
                     "empty.obj: the mesh has no triangles")
     (tmp_path / "wall.obj").write_text("v 0 0 0\nv 3 0 0\nv 3 0 2\nv 0 0 2\nf 1 2 3\nf 1 3 4\n")
-    _one_line_error(capsys, [*show, "--env", str(tmp_path / "wall.obj")],
+    one_line_error(capsys, [*show, "--env", str(tmp_path / "wall.obj")],
                     "wall.obj: no floor found", "--up-axis y")
     (tmp_path / "closet.obj").write_text("v 0 0 0\nv 1.2 0 0\nv 1.2 1 0\nv 0 1 0\nf 1 2 3\n"
                                          "f 1 3 4\n")
-    _one_line_error(capsys, [*show, "--env", str(tmp_path / "closet.obj")],
+    one_line_error(capsys, [*show, "--env", str(tmp_path / "closet.obj")],
                     "closet.obj: a robot of 0.56 m diameter fits in only")
-    _one_line_error(capsys, [*show, "--env", str(files["obj"]), "--floor", "1.5:2.2"],
+    one_line_error(capsys, [*show, "--env", str(files["obj"]), "--floor", "1.5:2.2"],
                     "room.obj: no floor between z = 1.5 and 2.2 m")
-    _one_line_error(capsys, [*show, "--env", str(files["obj"]), "--floor", "up"],
+    one_line_error(capsys, [*show, "--env", str(files["obj"]), "--floor", "up"],
                     "--floor must be a storey index")
-    _one_line_error(capsys, [*show, "--env", "house2", "--up-axis", "y"],
+    one_line_error(capsys, [*show, "--env", "house2", "--up-axis", "y"],
                     "apply to imported files only")
-    _one_line_error(capsys, [*show, "--env", str(files["obj"]), "--scale", "0"],
+    one_line_error(capsys, [*show, "--env", str(files["obj"]), "--scale", "0"],
                     "--scale must be a positive number")
 
 
