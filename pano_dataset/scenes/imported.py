@@ -455,13 +455,14 @@ def _face_colours(mesh, mtl: Mtl, lost: str | None) -> tuple[np.ndarray, str | N
     try:
         visual = mesh.visual
         if isinstance(visual, TextureVisuals):
-            name = getattr(visual.material, "name", None)
-            colour = _material_colour(visual.material, mtl.kd.get(name, True))
+            material = visual.material
+            name = getattr(material, "name", None)
         else:
             colours = np.asarray(visual.face_colors) if visual.defined else None
     except Exception as exc:
         return _flat(FALLBACK_RGB, n), f"unreadable colours ({caught(exc)})"
     if isinstance(visual, TextureVisuals):
+        colour = _material_colour(material, mtl.kd.get(name, True))
         if colour is None:
             return _flat(FALLBACK_RGB, n), lost or f"material {name!r} has no Kd"
         return _flat(colour, n), lost and f"{lost}: drawn in its material's colour"
