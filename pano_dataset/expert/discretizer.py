@@ -3,9 +3,10 @@
 The rule, as we read the paper (docs/expert-trajectories.md): look 25 waypoints (25 cm)
 ahead; turn toward that target while it is more than 20 degrees off the heading; otherwise
 drive forward while it is farther than one step (0.1 m); when it is reached, look further
-ahead, and stop at the last waypoint. Two refinements: a target within one step counts as reached whatever its bearing
-(the rule as written would turn in place beside the goal, where the bearing of a point a few
-centimetres away says nothing); and after each forward step the nearest waypoint is searched
+ahead, and stop at the last waypoint. Two refinements: a target within one step counts as
+reached whatever its bearing (the rule as written would turn in place beside the goal, where
+the bearing of a point a few centimetres away says nothing); and after each forward step the
+nearest waypoint is searched
 only in a window ahead of the current one, so a path that passes near itself never makes the
 robot skip or rewind a stretch of it.
 """
