@@ -6,9 +6,8 @@ drive forward while it is farther than one step (0.1 m); when it is reached, loo
 ahead, and stop at the last waypoint. Two refinements: a target within one step counts as
 reached whatever its bearing (the rule as written would turn in place beside the goal, where
 the bearing of a point a few centimetres away says nothing); and after each forward step the
-nearest waypoint is searched
-only in a window ahead of the current one, so a path that passes near itself never makes the
-robot skip or rewind a stretch of it.
+nearest waypoint is searched only in a window ahead of the current one, so a path that passes
+near itself never makes the robot skip or rewind a stretch of it.
 """
 
 from __future__ import annotations
