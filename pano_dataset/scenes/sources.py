@@ -19,15 +19,18 @@ _NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,95}$")
 
 @dataclass(frozen=True)
 class ImportOptions:
-    """How a file becomes a scene. ``floor``: a storey index (0 = lowest) of a mesh, or None;
-    ``floor_range``: (lo, hi) metres within which the floor surface lies, instead;
-    ``wall_height``: metres of the walls a ROS map is extruded into."""
+    """How a file becomes a scene (the scene hash covers what each option changes)."""
 
     up_axis: str = "z"
+    """The mesh's up axis: ``z``, or ``y`` (Habitat / Matterport GLB)."""
     scale: float = 1.0
+    """Metres per mesh unit."""
     floor: int | None = None
+    """The storey of a multi-storey mesh, 0 = lowest; None: the lowest (or ``floor_range``)."""
     floor_range: tuple[float, float] | None = None
+    """(lo, hi) metres within which the floor surface lies, instead of ``floor``."""
     wall_height: float = 2.5
+    """Metres of the walls a ROS map is extruded into."""
 
     def __post_init__(self) -> None:
         if self.up_axis not in UP_AXES:
