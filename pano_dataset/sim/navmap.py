@@ -24,6 +24,7 @@ RESOLUTION = 0.01  # m per cell
 MARGIN = 0.02  # extra clearance (m) on top of the robot radius for a free cell
 _EIGHT = np.ones((3, 3), bool)
 SIGHT_BAND = 0.01  # metres above and below the camera height that block the line of sight
+MIN_ROOM = 1.0  # m²: the least free space a map must leave the robot (``require_room``)
 
 
 @dataclass
@@ -52,7 +53,7 @@ class NavMap:
         # distance minus up to half a cell diagonal, so "free" never overstates clearance
         edt = ndimage.distance_transform_edt(~blocked).astype(np.float32)
         clearance = np.maximum(edt * resolution - resolution * math.sqrt(0.5), 0.0)
-        ok = clearance > robot.radius + margin
+        ok = _fits(clearance, robot.radius, margin)
         labels, n = ndimage.label(ok, structure=_EIGHT)
         if n == 0:
             free = ok
@@ -76,7 +77,7 @@ class NavMap:
         navmap.sight = eye.blocked  # the same cells: both rasterizations cover the bounds
         return navmap
 
-    def require_room(self, where: str, robot: RobotConfig, least: float = 1.0) -> None:
+    def require_room(self, where: str, robot: RobotConfig, least: float = MIN_ROOM) -> None:
         """Refuse a map where the robot fits in less than ``least`` m² (``where``: the env)."""
         if self.free_area < least:
             raise PanoError(f"{where}: a robot of {robot.base_diameter} m diameter fits in only "
@@ -109,7 +110,24 @@ class NavMap:
 
     @property
     def free_area(self) -> float:
+        """m² of ``free``: the largest connected region where the robot's centre fits."""
         return float(self.free.sum()) * self.resolution**2
+
+    @property
+    def open_area(self) -> float:
+        """m² of floor with nothing in the robot's height band (before its footprint)."""
+        return float((~self.blocked).sum()) * self.resolution**2
+
+    @property
+    def fits(self) -> np.ndarray:
+        """bool (H, W): where the robot's centre fits (after its footprint), in every region
+        (``free`` is the largest of them)."""
+        return _fits(self.clearance, self.robot_radius, self.margin)
+
+    @property
+    def fit_area(self) -> float:
+        """m² of ``fits``."""
+        return float(self.fits.sum()) * self.resolution**2
 
     # ------------------------------------------------------------------ sampling
     def sample_poses(self, rng: np.random.Generator, n: int) -> list[Pose2D]:
@@ -210,3 +228,8 @@ class NavMap:
         path = self.shortest_path(a, b)
         return float(np.linalg.norm(np.diff(path, axis=0), axis=1).sum())
 
+
+def _fits(clearance: np.ndarray, radius: float, margin: float) -> np.ndarray:
+    """Cells where a robot of ``radius`` may stand: farther than radius + margin from anything
+    blocked."""
+    return clearance > radius + margin
