@@ -39,6 +39,7 @@ from .jobs import (
     world,
 )
 from ..format.manifest import read_manifest, write_episodes, write_manifest, write_scene
+from ..expert.feasibility import check_build
 from ..expert.pairs import pair_episodes
 from .shards import EPISODES_PER_SHARD, Shard, finished_shards, goal_ranges, record_path
 from ..sizes import dir_size, human_size
@@ -423,6 +424,7 @@ def build(config: BuildConfig, dry_run: bool = False, log=print) -> list[KindRes
             log(f"{config.repo_id(p.kind)}: up to date at {p.root}")
         return [KindResult(p.kind, p.root, "up to date") for p in plans]
     scene_and_map(config)  # a robot that does not fit fails here, at once
+    check_build(config)  # and so does a map too narrow for the kinds asked for
     if dry_run:
         with LocalExecutor(config.workers) as ex:
             _log_estimate(config, estimate(config, ex, [p.kind for p in plans]), log)
