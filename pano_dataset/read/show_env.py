@@ -9,6 +9,8 @@ from pathlib import Path
 
 import numpy as np
 
+from ..build.config import KINDS, preset_values
+from ..expert.feasibility import RoomReport, shortfalls
 from ..scenes import SceneLike
 from ..sim.navmap import NavMap
 from ..sim.pose import Pose2D
@@ -27,18 +29,39 @@ def describe(scene: SceneLike) -> list[str]:
     return lines
 
 
+MAP_COLOURS = {  # map_image's cells, and show's legend
+    "blocked": (40, 40, 40),
+    "open floor": (190, 190, 190),  # nothing in the robot's band; its centre does not fit
+    "fits, cut off": (245, 190, 120),  # the robot's centre fits, outside the largest region
+    "largest region": (245, 245, 240),  # where every pose of a build is drawn
+}
+
+
 def map_image(navmap: NavMap) -> np.ndarray:
-    """RGB picture of the map, row 0 at the top (highest y): blocked dark, free space light,
-    space the robot's footprint cannot reach grey."""
-    img = np.full((*navmap.shape, 3), 200, np.uint8)
-    img[navmap.blocked] = (40, 40, 40)
-    img[navmap.free] = (245, 245, 240)
+    """RGB picture of the map, row 0 at the top (highest y), in ``MAP_COLOURS``: blocked,
+    open floor where the robot's centre does not fit (its footprint would touch something),
+    where it fits but cut off from the largest region, and the largest region."""
+    img = np.full((*navmap.shape, 3), MAP_COLOURS["open floor"], np.uint8)
+    img[navmap.blocked] = MAP_COLOURS["blocked"]
+    img[navmap.fits] = MAP_COLOURS["fits, cut off"]
+    img[navmap.free] = MAP_COLOURS["largest region"]
     return img[::-1]
 
 
+def room_lines(navmap: NavMap, env: str, seed: int = 0) -> list[str]:
+    """Lines about the room the map leaves the robot: the areas, and what a default build of
+    ``env`` could not host (``feasibility``)."""
+    values = preset_values("default", env)
+    problems = shortfalls(navmap, KINDS, seed, math.ceil(values["pairs"] / values["goals"]))
+    verdict = "; ".join(f"{kind}: {why}" for kind, why in problems.items())
+    return [f"room: {RoomReport.of(navmap).text()}",
+            f"a default build: {'refused, ' + verdict if verdict else 'every kind fits'}"]
+
+
 def show_env(scene: SceneLike, out: Path, robot: RobotConfig | None = None, resolution: int = 128,
-             views: int = 8, seed: int = 0, renderer: str = "auto") -> Path:
-    """Write ``out`` (PNG): the map with rooms, doors and view poses, and the views' RGBD."""
+             views: int = 8, seed: int = 0, renderer: str = "auto", log=print) -> Path:
+    """Write ``out`` (PNG): the map (where the robot fits) with rooms, doors and view poses,
+    and the views' RGBD; ``log`` the room it leaves the robot first."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -47,6 +70,8 @@ def show_env(scene: SceneLike, out: Path, robot: RobotConfig | None = None, reso
     robot = robot or RobotConfig()
     navmap = NavMap.from_scene(scene, robot)
     navmap.require_room(scene.source["path"] if scene.source else scene.name, robot)
+    for line in room_lines(navmap, scene.name, seed):
+        log(line)
     rng = np.random.default_rng(seed)
     poses = _spread_poses(navmap, rng, views)
     with Simulator(scene, robot, resolution=resolution, renderer=renderer) as sim:
@@ -79,6 +104,13 @@ def show_env(scene: SceneLike, out: Path, robot: RobotConfig | None = None, reso
                     xytext=(p.x, p.y),
                     arrowprops={"arrowstyle": "->", "color": "tab:red", "lw": 1.5})
         ax.text(p.x, p.y, str(k), color="tab:red", fontsize=8, ha="right", va="top")
+    areas = {"open floor": navmap.open_area, "fits, cut off": navmap.fit_area - navmap.free_area,
+             "largest region": navmap.free_area}
+    ax.legend(handles=[plt.Rectangle((0, 0), 1, 1, color=np.array(MAP_COLOURS[k]) / 255,
+                                     label=f"{k} {a:.2f} m²") for k, a in areas.items()],
+              title=f"where the centre of a {robot.base_diameter} m robot fits", fontsize=7,
+              title_fontsize=7,
+              loc="upper center", bbox_to_anchor=(0.5, -0.08), ncol=3, frameon=False)
     ax.set_title(scene.caption, fontsize=9, wrap=True)
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
