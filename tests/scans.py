@@ -115,7 +115,6 @@ def ros_map(folder: Path, suffix: str = ".pgm", negate: bool = False, name: str 
             **fields) -> Path:
     """A 7 m x 5 m map at 5 cm: outer walls, an inner wall with a 1.2 m door, an unknown
     corner (grey) and an occupied box; ``negate`` writes inverted values and says so."""
-    folder.mkdir(parents=True, exist_ok=True)
     img = np.full((100, 140), 254, np.uint8)  # row 0 = the top (max y)
     img[:4], img[-4:], img[:, :4], img[:, -4:] = 0, 0, 0, 0
     img[:, 68:72] = 0
@@ -124,10 +123,46 @@ def ros_map(folder: Path, suffix: str = ".pgm", negate: bool = False, name: str 
     img[70:80, 20:30] = 0  # a box
     if negate:
         img = 255 - img
+    return write_ros_map(folder, img, name, suffix, negate=negate, **fields)
+
+
+def write_ros_map(folder: Path, img: np.ndarray, name: str = "map", suffix: str = ".pgm",
+                  resolution: float = 0.05, negate: bool = False, **fields) -> Path:
+    """``img`` (row 0 = the top) as ``<name><suffix>`` and its map_server YAML, origin (-1, -2)."""
+    folder.mkdir(parents=True, exist_ok=True)
     image = folder / f"{name}{suffix}"
     cv2.imwrite(str(image), img)
-    doc = {"image": image.name, "resolution": 0.05, "origin": [-1.0, -2.0, 0.0],
+    doc = {"image": image.name, "resolution": resolution, "origin": [-1.0, -2.0, 0.0],
            "negate": int(negate), "occupied_thresh": 0.65, "free_thresh": 0.196, **fields}
     path = folder / f"{name}.yaml"
     path.write_text("".join(f"{k}: {v}\n" for k, v in doc.items()))
     return path
+
+
+def apartment_map(folder: Path, hall: float = 1.7) -> Path:
+    """A furnished apartment like a user's scan, at 0.02 m/px: four rooms (5.2 m and 4.4 m by
+    3.6 m) and a ``hall`` (m, square, empty) in the first one's corner, all joined by 0.4 m
+    doors; the rooms are packed with 0.4 m furniture 0.4 m apart. About 54 m² of open floor,
+    yet the 0.56 m robot fits only in the hall: about 1.2 m² for its centre."""
+    px = 0.02
+    wall, door, piece, pitch = 5, 20, 20, 40  # pixels: 0.1 m walls, 0.4 m doors and pieces
+    widths, room_h = (6 * pitch + piece, 5 * pitch + piece), 4 * pitch + piece  # 0.4 m aisles
+    img = np.zeros((2 * room_h + 3 * wall, sum(widths) + 3 * wall), np.uint8)
+    side = round(hall / px)
+    for r in range(2):
+        for c in range(2):
+            i, j = wall + r * (room_h + wall), wall + c * (widths[0] + wall)
+            img[i:i + room_h, j:j + widths[c]] = 254
+            for a in range(piece, room_h - piece, pitch):
+                for b in range(piece, widths[c] - piece, pitch):
+                    if r or c or a >= side + wall or b >= side + wall:  # none in the hall
+                        img[i + a:i + a + piece, j + b:j + b + piece] = 0
+    img[wall + side:2 * wall + side, wall:2 * wall + side] = 0  # the hall's walls
+    img[wall:2 * wall + side, wall + side:2 * wall + side] = 0
+    img[wall + side:2 * wall + side, wall + side // 2:wall + side // 2 + door] = 254  # its door
+    mid_i, mid_j = wall + room_h, wall + widths[0]  # the inner walls' first pixels
+    for b in (wall + widths[0] // 2, mid_j + wall + widths[1] // 2):
+        img[mid_i:mid_i + wall, b:b + door] = 254  # doors through the horizontal wall
+    for a in (wall + room_h // 2, mid_i + wall + room_h // 2):
+        img[a:a + door, mid_j:mid_j + wall] = 254  # and through the vertical one
+    return write_ros_map(folder, img, "apartment", resolution=px)
