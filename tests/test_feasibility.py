@@ -115,7 +115,7 @@ def test_the_map_picture_tells_where_the_robot_fits():
 
     np.testing.assert_array_equal(cells("largest region"), m.free)
     np.testing.assert_array_equal(cells("fits, cut off"), m.fits & ~m.free)
-    np.testing.assert_array_equal(cells("open floor"), ~m.blocked & ~m.fits)
+    np.testing.assert_array_equal(cells("too near"), ~m.blocked & ~m.fits)
     np.testing.assert_array_equal(cells("blocked"), m.blocked)
 
 

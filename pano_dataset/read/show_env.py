@@ -5,6 +5,7 @@ the file (its floors), so that an import can be checked before building."""
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -31,8 +32,8 @@ def describe(scene: SceneLike) -> list[str]:
 
 MAP_COLOURS = {  # map_image's cells, and show's legend
     "blocked": (40, 40, 40),
-    "open floor": (190, 190, 190),  # nothing in the robot's band; its centre does not fit
-    "fits, cut off": (245, 190, 120),  # the robot's centre fits, outside the largest region
+    "too near": (190, 190, 190),  # open floor where the robot's centre does not fit
+    "fits, cut off": (215, 150, 235),  # where it fits, outside the largest region
     "largest region": (245, 245, 240),  # where every pose of a build is drawn
 }
 
@@ -41,7 +42,7 @@ def map_image(navmap: NavMap) -> np.ndarray:
     """RGB picture of the map, row 0 at the top (highest y), in ``MAP_COLOURS``: blocked,
     open floor where the robot's centre does not fit (its footprint would touch something),
     where it fits but cut off from the largest region, and the largest region."""
-    img = np.full((*navmap.shape, 3), MAP_COLOURS["open floor"], np.uint8)
+    img = np.full((*navmap.shape, 3), MAP_COLOURS["too near"], np.uint8)
     img[navmap.blocked] = MAP_COLOURS["blocked"]
     img[navmap.fits] = MAP_COLOURS["fits, cut off"]
     img[navmap.free] = MAP_COLOURS["largest region"]
@@ -59,7 +60,8 @@ def room_lines(navmap: NavMap, env: str, seed: int = 0) -> list[str]:
 
 
 def show_env(scene: SceneLike, out: Path, robot: RobotConfig | None = None, resolution: int = 128,
-             views: int = 8, seed: int = 0, renderer: str = "auto", log=print) -> Path:
+             views: int = 8, seed: int = 0, renderer: str = "auto",
+             log: Callable[[str], None] = print) -> Path:
     """Write ``out`` (PNG): the map (where the robot fits) with rooms, doors and view poses,
     and the views' RGBD; ``log`` the room it leaves the robot first."""
     import matplotlib
@@ -104,12 +106,13 @@ def show_env(scene: SceneLike, out: Path, robot: RobotConfig | None = None, reso
                     xytext=(p.x, p.y),
                     arrowprops={"arrowstyle": "->", "color": "tab:red", "lw": 1.5})
         ax.text(p.x, p.y, str(k), color="tab:red", fontsize=8, ha="right", va="top")
-    areas = {"open floor": navmap.open_area, "fits, cut off": navmap.fit_area - navmap.free_area,
+    areas = {"too near": navmap.open_area - navmap.fit_area,
+             "fits, cut off": navmap.fit_area - navmap.free_area,
              "largest region": navmap.free_area}
     ax.legend(handles=[plt.Rectangle((0, 0), 1, 1, color=np.array(MAP_COLOURS[k]) / 255,
                                      label=f"{k} {a:.2f} m²") for k, a in areas.items()],
-              title=f"where the centre of a {robot.base_diameter} m robot fits", fontsize=7,
-              title_fontsize=7,
+              title=f"open floor {navmap.open_area:.1f} m², for the centre of a "
+                    f"{robot.base_diameter} m robot:", fontsize=7, title_fontsize=7,
               loc="upper center", bbox_to_anchor=(0.5, -0.08), ncol=3, frameon=False)
     ax.set_title(scene.caption, fontsize=9, wrap=True)
     ax.set_xlabel("x (m)")
