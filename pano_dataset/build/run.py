@@ -24,6 +24,7 @@ from pathlib import Path
 from ..errors import PanoError
 from ..format.card import write_card
 from ..format.manifest import read_manifest, write_episodes, write_manifest, write_scene
+from .room import check_build
 from ..sizes import dir_size, human_size
 from .config import BuildConfig, generator_info
 from .estimate import check_disk, estimate, log_estimate
@@ -254,6 +255,7 @@ def build(config: BuildConfig, dry_run: bool = False, log=print) -> list[KindRes
             log(f"{config.repo_id(p.kind.name)}: up to date at {p.root}")
         return [KindResult(p.kind.name, p.root, "up to date") for p in plans]
     scene_and_map(config)  # a robot that does not fit fails here, at once
+    check_build(config)  # and so does a map too narrow for the kinds asked for
     if dry_run:
         with LocalExecutor(config.workers) as ex:
             log_estimate(config, estimate(config, ex, [p.kind for p in plans]), log)

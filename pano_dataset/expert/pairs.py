@@ -55,6 +55,7 @@ class PairSampling:
 PAIR_SAMPLING = PairSampling()  # the builds'
 _BATCH = 64  # candidates drawn at a time
 _TRIES = 200  # batches per class before giving up on it
+MAX_DRAWS = _BATCH * _TRIES  # candidates of one class drawn for a goal, at most
 
 
 @dataclass(frozen=True)
