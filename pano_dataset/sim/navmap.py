@@ -104,7 +104,10 @@ class NavMap:
         """Refuse a map where the robot fits in less than ``least`` m² (``where``: the env)."""
         if self.free_area < least:
             raise PanoError(f"{where}: a robot of {robot.base_diameter} m diameter fits in only "
-                            f"{self.free_area:.2f} m² of it: nothing to navigate")
+                            f"{self.free_area:.2f} m² of it (open floor {self.open_area:.1f} m² "
+                            f"before its footprint, {self.fit_area:.2f} m² after it, every "
+                            "region): nothing to navigate; try a finer map resolution, or "
+                            "--robot FILE with a smaller base_diameter")
 
     # ------------------------------------------------------------------ coordinates
     @property
