@@ -20,6 +20,7 @@ from .planner import PLANNER, GoalPlanner, PlannerParams
 END_TOLERANCE = 0.1  # metres: an executed trajectory must end this close to its goal
 MIN_START_DISTANCE = 1.0  # metres (straight line) between a start and its goal
 MAX_CANDIDATES = 50  # candidate starts tried per trajectory before giving up
+MAX_START_DRAWS = 10_000  # free poses drawn for one start before giving up
 
 
 @dataclass(frozen=True)
@@ -115,7 +116,11 @@ def expert_trajectories(sim: Simulator, navmap: NavMap, goal: Goal, count: int,
 
 
 def _draw_start(navmap: NavMap, goal: Goal, rng: np.random.Generator) -> Pose2D:
-    while True:
+    """A free pose at least ``MIN_START_DISTANCE`` from the goal (the build's room check
+    refuses maps without any; a bound keeps an unchecked caller from looping forever)."""
+    for _ in range(MAX_START_DRAWS):
         (p,) = navmap.sample_poses(rng, 1)
         if math.hypot(p.x - goal.pose.x, p.y - goal.pose.y) >= MIN_START_DISTANCE:
             return p
+    raise ExpertError(f"goal {goal.index}: no free pose {MIN_START_DISTANCE} m away in "
+                      f"{MAX_START_DRAWS} draws")
