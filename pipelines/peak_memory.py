@@ -41,6 +41,9 @@ def _kb(path: str, field: str) -> int:
 
 def main() -> int:
     argv = sys.argv[1:]
+    if argv[:1] in (["-h"], ["--help"]):
+        print(__doc__)
+        return 0
     if argv[:1] == ["--"]:
         argv = argv[1:]
     if not argv:

@@ -15,11 +15,11 @@ from pathlib import Path
 
 import numpy as np
 
-from pano_dataset.format.features import ACTION_NAMES, FRAME_NS
+from pano_dataset.format.features import FRAME_NS
 from pano_dataset.format.rawlog import RawLogWriter
 from pano_dataset.read.convert import convert
 from pano_dataset.scenes import load_scene
-from pano_dataset.sim.actions import Action
+from pano_dataset.sim.actions import ACTION_NAMES, Action
 from pano_dataset.sim.navmap import NavMap
 from pano_dataset.sim.simulator import Simulator
 
