@@ -74,15 +74,15 @@ def estimate(config: BuildConfig, ex: Executor, kinds: list[DatasetKind]) -> Est
                     {n: e.note for n, e in ests.items() if e.note})
 
 
-def check_disk(root: Path, needed: int) -> None:
-    """Refuse to start without the free disk the estimate needs (and a margin) where ``root``
-    is to be written."""
+def check_disk(root: Path, needed: int, what: str = "the build") -> None:
+    """Refuse to start without the free disk ``what`` needs (and a margin) where ``root`` is to
+    be written."""
     probe = Path(root)
     while not probe.exists():
         probe = probe.parent
     free = shutil.disk_usage(probe).free
     if free < needed * 1.2 + 50e6:
-        raise PanoError(f"not enough free disk at {probe}: the build needs about "
+        raise PanoError(f"not enough free disk at {probe}: {what} needs about "
                         f"{human_size(needed)}, {human_size(free)} is free")
 
 

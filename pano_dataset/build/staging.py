@@ -36,9 +36,9 @@ def lock_path(root: Path) -> Path:
     return root.parent / f".{root.name}.lock"
 
 
-def _lock(root: Path):
-    """The open, exclusively locked lock file of ``root``, or a ``PanoError`` naming the build
-    that holds it."""
+def _lock(root: Path, what: str):
+    """The open, exclusively locked lock file of ``root``, or a ``PanoError`` naming the ``what``
+    (a build, a release) that holds it."""
     path = lock_path(root)
     while True:
         f = open(path, "a+")  # noqa: SIM115 - the caller closes it
@@ -48,7 +48,7 @@ def _lock(root: Path):
             f.seek(0)
             holder = f.read().strip() or "another process"
             f.close()
-            raise PanoError(f"another build is writing {root} ({holder}); wait for it to "
+            raise PanoError(f"another {what} is writing {root} ({holder}); wait for it to "
                             "finish or stop it, then run this again") from None
         try:
             same = os.stat(path).st_ino == os.fstat(f.fileno()).st_ino
@@ -64,15 +64,16 @@ def _lock(root: Path):
 
 
 @contextlib.contextmanager
-def locked(roots: list[Path]):
-    """Hold the lock of every root for the duration; refuse at once if another build has one.
+def locked(roots: list[Path], what: str = "build"):
+    """Hold the lock of every root for the duration; refuse at once if another build (or
+    release: ``what``) has one.
     The lock files are removed on the way out (while still locked, so no one can take a lock
     on a file that is about to disappear)."""
     files = []
     try:
         for root in roots:
             root.parent.mkdir(parents=True, exist_ok=True)
-            files.append((lock_path(root), _lock(root)))
+            files.append((lock_path(root), _lock(root, what)))
         yield
     finally:
         for path, f in files:

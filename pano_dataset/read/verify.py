@@ -1,5 +1,6 @@
 """``pano-dataset verify PATH``: does a built root (or every root in a folder) hold what its
-manifest says? Every problem is reported with its file; nothing is repaired."""
+manifest says, and a released copy what its ``SHA256SUMS`` and ``RELEASE.json`` say? Every
+problem is reported with its file; nothing is repaired."""
 
 from __future__ import annotations
 
@@ -8,11 +9,13 @@ from pathlib import Path
 
 from ..format.features import GOAL_INDEX
 from ..format.manifest import MANIFEST, read_manifest
+from ..format.release import RELEASE, RELEASE_FILES, SHA256SUMS, read_record, read_sums, releases_of
 from ..hashing import file_sha256
 
 
 def _files(root: Path, manifest: dict) -> list[str]:
-    """Every file against the manifest's sha256: missing, changed, or not listed."""
+    """Every file against the manifest's sha256: missing, changed, or not listed (but a
+    release's own two files)."""
     problems = []
     listed = manifest.get("files", {})
     for rel, sha in sorted(listed.items()):
@@ -23,7 +26,7 @@ def _files(root: Path, manifest: dict) -> list[str]:
             problems.append(f"{path}: sha256 differs from the manifest (changed or corrupt)")
     for path in sorted(root.rglob("*")):
         rel = path.relative_to(root).as_posix()
-        if path.is_file() and rel != MANIFEST and rel not in listed:
+        if path.is_file() and rel not in (MANIFEST, *RELEASE_FILES) and rel not in listed:
             problems.append(f"{path}: not in the manifest")
     return problems
 
@@ -88,6 +91,44 @@ def _metadata(root: Path, manifest: dict) -> list[str]:
     return problems
 
 
+def _release(root: Path, manifest: dict) -> list[str]:
+    """A release's ``SHA256SUMS`` (a line for each of the manifest's files, with the manifest's
+    sha256, and for the manifest and ``RELEASE.json``, matching their bytes; nothing else) and
+    its ``RELEASE.json`` (the manifest's repo id, version and content hash). The files on disk
+    are checked against the manifest by ``_files``."""
+    present = [name for name in RELEASE_FILES if (root / name).is_file()]
+    if not present:
+        return []
+    if len(present) < len(RELEASE_FILES):
+        missing = next(name for name in RELEASE_FILES if name not in present)
+        return [f"{root / missing}: missing (a release holds {RELEASE} and {SHA256SUMS})"]
+    try:
+        sums = read_sums(root / SHA256SUMS)
+    except (OSError, ValueError) as exc:
+        return [f"{root / SHA256SUMS}: unreadable ({exc})"]
+    expected = {**manifest.get("files", {}), MANIFEST: None, RELEASE: None}
+    problems = [f"{root / SHA256SUMS}: no line for {rel}"
+                for rel in sorted(expected.keys() - sums.keys())]
+    problems += [f"{root / SHA256SUMS}: lists {rel}, which is not part of the release"
+                 for rel in sorted(sums.keys() - expected)]
+    for rel, sha in sorted(expected.items()):
+        if rel not in sums:
+            continue
+        if sha is not None and sums[rel] != sha:
+            problems.append(f"{root / SHA256SUMS}: the sha256 of {rel} differs from the "
+                            "manifest's")
+        elif sha is None and file_sha256(root / rel) != sums[rel]:
+            problems.append(f"{root / rel}: sha256 differs from {SHA256SUMS}")
+    record = read_record(root)
+    if record is None:
+        return problems + [f"{root / RELEASE}: unreadable"]
+    problems += [f"{root / RELEASE}: {key} {record.get(key)!r}, the manifest's "
+                 f"{manifest.get(key)!r}" for key in ("repo_id", "dataset_version",
+                                                      "content_sha256")
+                 if record.get(key) != manifest.get(key)]
+    return problems
+
+
 def _raw_logs(root: Path) -> list[str]:
     """Every MCAP file read through with CRC validation."""
     from mcap.reader import make_reader
@@ -108,14 +149,18 @@ def _raw_logs(root: Path) -> list[str]:
 
 def _references(root: Path, manifest: dict) -> list[str]:
     """``goal.index`` (of trajectories and goal pairs) within the goal set of the sibling
-    panoramas root, whose content hash must be the one the manifest names."""
+    panoramas root, whose content hash must be the one the manifest names. In a folder of
+    releases the sibling is the release of that repo id with that content hash."""
     import pyarrow.parquet as pq
 
     ref = manifest.get("panoramas")
     if not ref:
         return []
-    name = ref["repo_id"].split("/")[-1]
-    sibling = root.parent / name
+    sibling = root.parent / ref["repo_id"].split("/")[-1]
+    if not sibling.exists():
+        releases = releases_of(root.parent, ref["repo_id"])
+        sibling = next((r for r in releases if read_record(r)["content_sha256"]
+                        == ref.get("content_sha256")), releases[-1] if releases else sibling)
     theirs = read_manifest(sibling)
     if theirs is None:
         return [f"{sibling}: the panoramas root this dataset's goal.index points into is missing"]
@@ -139,6 +184,7 @@ def verify_root(root: Path) -> list[str]:
     if manifest is None:
         return [f"{root / MANIFEST}: missing or unreadable: not a finished pano build"]
     problems = _files(root, manifest)
+    problems += _release(root, manifest)
     problems += _metadata(root, manifest)
     problems += _raw_logs(root)
     problems += _references(root, manifest)
