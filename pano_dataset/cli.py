@@ -169,6 +169,28 @@ def cmd_verify(args: argparse.Namespace) -> int:
     return 1 if failed else 0
 
 
+def cmd_release(args: argparse.Namespace) -> int:
+    from .read.release import release
+    from .sizes import human_size
+
+    releases = release(Path(args.path), Path(args.to))
+    for r in releases:
+        head = f"{r.manifest['repo_id']} {r.manifest['dataset_version']}"
+        content = r.manifest["content_sha256"][:12]
+        if r.already:
+            print(f"{head}: already released at {r.dest} (content sha256 {content})")
+        else:
+            print(f"{head}: released to {r.dest}: {len(r.sizes):,} files, "
+                  f"{human_size(r.size)}, content sha256 {content}, SHA256SUMS and "
+                  f"RELEASE.json ({r.seconds:.1f} s)")
+    codebase = ", ".join(sorted({r.codebase_version for r in releases}))
+    tags = ", ".join(sorted({r.tag for r in releases}))
+    print(f"to push: run the \"push\" steps of each RELEASE.json from {args.to}; they upload "
+          f"the folder and tag it {codebase} (the revision LeRobotDataset loads) and {tags} "
+          "(docs/releasing.md)")
+    return 0
+
+
 def _env_arguments(p: argparse.ArgumentParser, required: bool) -> None:
     p.add_argument("--env", required=required, help="built-in environment name (see `envs`), or "
                    "a mesh scan (.obj, .glb, .gltf, .ply) or ROS map (.yaml) to import")
@@ -269,6 +291,21 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("path", metavar="PATH", help="a dataset root, or a folder of roots")
     p.set_defaults(func=cmd_verify)
 
+    p = sub.add_parser("release", help="a versioned copy of finished roots, with checksums, "
+                       "ready to push", description="Verify a dataset root, or every root in a "
+                       "folder, and copy each to DIR/<name>-v<dataset version>/: the manifest's "
+                       "files and the manifest, each checked after copying, plus SHA256SUMS "
+                       "(`sha256sum -c SHA256SUMS` checks the copy without pano) and "
+                       "RELEASE.json (repo id, version, the tags to push, content hash, files, "
+                       "bytes, and the huggingface_hub steps that push it). A root with "
+                       "problems is refused before anything is written; so is a destination "
+                       "that holds another release (one of the same content is 'already "
+                       "released'). The copy is staged in a hidden folder and renamed when "
+                       "complete. Nothing is uploaded: docs/releasing.md.")
+    p.add_argument("path", metavar="ROOT", help="a dataset root, or a folder of roots")
+    p.add_argument("--to", required=True, metavar="DIR", help="write DIR/<name>-v<version>/")
+    p.set_defaults(func=cmd_release)
+
     p = sub.add_parser("convert", help="rebuild a trajectories dataset from MCAP raw logs",
                        description="Rebuild <env>-trajectories from a folder of MCAP raw logs "
                        "(one file per episode, the topics of docs/raw-logs.md).")
@@ -294,7 +331,8 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     except KeyboardInterrupt:
         print("pano-dataset: interrupted (a build keeps its finished shards: the same command "
-              "resumes from them)", file=sys.stderr)
+              "resumes from them; a release leaves nothing finished-looking: run it again)",
+              file=sys.stderr)
         return 130
 
 
