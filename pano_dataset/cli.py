@@ -286,8 +286,9 @@ def build_parser() -> argparse.ArgumentParser:
                        description="Check a dataset root, or every root in a folder: every "
                        "file against the manifest's sha256, LeRobot's metadata against the data "
                        "(counts, index continuity, episode bounds, splits), every MCAP raw log "
-                       "with CRC validation, and goal references into the panoramas root. "
-                       "Exit 0 only when all holds, 1 when a problem is found.")
+                       "with CRC validation, goal references into the panoramas root, and in a "
+                       "release its SHA256SUMS and RELEASE.json. Exit 0 only when all holds, 1 "
+                       "when a problem is found.")
     p.add_argument("path", metavar="PATH", help="a dataset root, or a folder of roots")
     p.set_defaults(func=cmd_verify)
 

@@ -3,7 +3,9 @@
 A kind is written into ``.<env>-<kind>.partial`` beside its root and renamed to the root only
 when complete, so a root exists only when finished. The staging folder outlives an interrupted
 build: the next run of the same config keeps its finished shards (``shards.finished_shards``) and
-removes everything else, then goes on; a run with another config starts it afresh.
+removes everything else, then goes on; a run with another config starts it afresh. A release
+(``read/release.py``) writes its copy through the same staging folder and lock beside the
+release folder.
 
 Two builds into the same root at once would interleave writes: each build holds an exclusive
 POSIX lock (``lockf``) on ``.<env>-<kind>.lock`` beside the root for as long as it runs. The
