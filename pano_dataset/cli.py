@@ -183,6 +183,9 @@ def cmd_release(args: argparse.Namespace) -> int:
             print(f"{head}: released to {r.dest}: {len(r.sizes):,} files, "
                   f"{human_size(r.size)}, content sha256 {content}, SHA256SUMS and "
                   f"RELEASE.json ({r.seconds:.1f} s)")
+        if r.missing_reference:
+            print(f"  its goal.index points into {r.missing_reference}, not released in "
+                  f"{args.to}: release it there too (verify looks for it beside this one)")
     codebase = ", ".join(sorted({r.codebase_version for r in releases}))
     tags = ", ".join(sorted({r.tag for r in releases}))
     print(f"to push: run the \"push\" steps of each RELEASE.json from {args.to}; they upload "

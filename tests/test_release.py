@@ -139,6 +139,21 @@ def test_the_same_release_again_is_already_released_and_reproducible(tiny_build,
         assert (tmp_path / dest.name / name).read_bytes() == (dest / name).read_bytes()
 
 
+def test_a_release_of_trajectories_alone_says_its_panoramas_are_missing(tiny_build, tmp_path,
+                                                                         capsys):
+    root, panoramas = tiny_build["trajectories"], tiny_build["panoramas"]
+    assert main(["release", str(root), "--to", str(tmp_path)]) == 0
+    assert ("its goal.index points into pano/house2-panoramas, not released in "
+            f"{tmp_path}") in capsys.readouterr().out
+    assert main(["verify", str(tmp_path)]) == 1
+    assert "the panoramas root this dataset's goal.index points into is missing" in \
+        capsys.readouterr().out
+    assert main(["release", str(panoramas), "--to", str(tmp_path)]) == 0
+    assert main(["release", str(root), "--to", str(tmp_path)]) == 0
+    assert "points into" not in capsys.readouterr().out
+    assert main(["verify", str(tmp_path)]) == 0
+
+
 def test_a_corrupted_root_is_refused_before_anything_is_written(tiny_build, tmp_path, capsys):
     built = _copy(tiny_build, tmp_path / "built")
     target = sorted((built / "house2-trajectories" / "data").rglob("*.parquet"))[0]
@@ -261,6 +276,8 @@ def test_release_refuses_bad_input_in_one_line(tiny_build, tmp_path, capsys):
     one_line_error(capsys, ["release", str(tmp_path / "nothing"), "--to", str(tmp_path)],
                    "no such file or folder")
     one_line_error(capsys, ["release", str(root), "--to", str(root / "out")], "is inside")
+    (tmp_path / "a file").write_text("")
+    one_line_error(capsys, ["release", str(root), "--to", str(tmp_path / "a file")], "is a file")
     assert not (root / "out").exists()
     dest = _dest(tmp_path, root)
     with locked([dest], "release"):  # as a running release holds it (a lock is per process)
@@ -269,3 +286,4 @@ def test_release_refuses_bad_input_in_one_line(tiny_build, tmp_path, capsys):
     assert r.returncode == 2 and "Traceback" not in r.stderr
     assert f"another release is writing {dest} (pid {os.getpid()})" in r.stderr
     assert not dest.exists() and not list(tmp_path.glob(".*"))
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a file"]

@@ -36,6 +36,16 @@ def releases_of(parent: Path, repo_id: str) -> list[Path]:
                   if (read_record(p) or {}).get("repo_id") == repo_id)
 
 
+def referenced_root(parent: Path, ref: dict) -> Path:
+    """Where the root a manifest refers to (its ``panoramas``: repo id and content hash) is in
+    ``parent``: the folder of its name as built; beside releases, its release with that content
+    hash (or its latest release, whose hash then differs)."""
+    sibling = Path(parent) / ref["repo_id"].split("/")[-1]
+    releases = [] if sibling.exists() else releases_of(parent, ref["repo_id"])
+    return next((r for r in releases if read_record(r)["content_sha256"]
+                 == ref.get("content_sha256")), releases[-1] if releases else sibling)
+
+
 def release_tag(manifest: dict) -> str:
     """The Hub tag of the dataset version, ``pano-v1.1.0``. Not a PEP 440 version on purpose:
     lerobot's ``get_safe_version`` picks the revision among the refs that parse as versions, so

@@ -27,6 +27,7 @@ from ..format.release import (
     RELEASE,
     SHA256SUMS,
     read_record,
+    referenced_root,
     release_name,
     release_record,
     release_tag,
@@ -58,6 +59,16 @@ class Release:
     def tag(self) -> str:
         return release_tag(self.manifest)
 
+    @property
+    def missing_reference(self) -> str | None:
+        """The repo id of the root this one refers to (trajectories and goal pairs: their
+        panoramas) where its release with that content is not beside this one, else None."""
+        ref = self.manifest.get("panoramas")
+        if ref is None:
+            return None
+        theirs = read_manifest(referenced_root(self.dest.parent, ref)) or {}
+        return None if theirs.get("content_sha256") == ref["content_sha256"] else ref["repo_id"]
+
 
 def _same_release(root: Path, manifest: dict, dest: Path) -> bool:
     """False where ``dest`` does not exist, True where it holds the release of this content;
@@ -77,13 +88,13 @@ def _same_release(root: Path, manifest: dict, dest: Path) -> bool:
 def _plan(root: Path, to: Path) -> Release:
     """The release of a finished, verified root; a ``PanoError`` before anything is written
     where the root has problems or the destination holds another release."""
+    if to.resolve().is_relative_to(root.resolve()):
+        raise PanoError(f"--to {to} is inside {root}: release to a folder outside the root")
     t0 = time.time()
     problems = verify_root(root)
     if problems:
         raise PanoError(f"{root}: {len(problems)} problem(s), not released; the first: "
                         f"{problems[0]} (pano-dataset verify {root} lists them)")
-    if to.resolve().is_relative_to(root.resolve()):
-        raise PanoError(f"--to {to} is inside {root}: release to a folder outside the root")
     manifest = read_manifest(root)
     dest = to / release_name(manifest)
     sizes = {rel: (root / rel).stat().st_size for rel in sorted([*manifest["files"], MANIFEST])}
@@ -126,13 +137,16 @@ def _copy(r: Release) -> None:
 def release(path: Path, to: Path) -> list[Release]:
     """Release the root ``path``, or every root in it, to ``to``: all are verified and their
     destinations checked first, then each is copied (or found already released)."""
-    plans = [_plan(root, Path(to)) for root in find_roots(Path(path))]
+    to = Path(to)
+    if to.exists() and not to.is_dir():
+        raise PanoError(f"--to {to} is a file: name a folder (it is made if missing)")
+    plans = [_plan(root, to) for root in find_roots(Path(path))]
     contents = {(r.dest, r.manifest["content_sha256"]) for r in plans}
     if len(contents) > len({dest for dest, _ in contents}):
         raise PanoError(f"{path} holds roots of the same repo id and version with different "
                         "data; release them one at a time, to different folders")
     todo = [r for r in plans if not r.already]
-    check_disk(Path(to), sum(r.size for r in todo), "the release")
+    check_disk(to, sum(r.size for r in todo), "the release")
     for r in todo:
         t0 = time.time()
         with locked([r.dest], "release"):

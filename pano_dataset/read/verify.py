@@ -9,7 +9,14 @@ from pathlib import Path
 
 from ..format.features import GOAL_INDEX
 from ..format.manifest import MANIFEST, read_manifest
-from ..format.release import RELEASE, RELEASE_FILES, SHA256SUMS, read_record, read_sums, releases_of
+from ..format.release import (
+    RELEASE,
+    RELEASE_FILES,
+    SHA256SUMS,
+    read_record,
+    read_sums,
+    referenced_root,
+)
 from ..hashing import file_sha256
 
 
@@ -156,11 +163,7 @@ def _references(root: Path, manifest: dict) -> list[str]:
     ref = manifest.get("panoramas")
     if not ref:
         return []
-    sibling = root.parent / ref["repo_id"].split("/")[-1]
-    if not sibling.exists():
-        releases = releases_of(root.parent, ref["repo_id"])
-        sibling = next((r for r in releases if read_record(r)["content_sha256"]
-                        == ref.get("content_sha256")), releases[-1] if releases else sibling)
+    sibling = referenced_root(root.parent, ref)
     theirs = read_manifest(sibling)
     if theirs is None:
         return [f"{sibling}: the panoramas root this dataset's goal.index points into is missing"]
