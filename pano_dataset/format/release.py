@@ -39,7 +39,7 @@ def releases_of(parent: Path, repo_id: str) -> list[Path]:
 def referenced_root(parent: Path, ref: dict) -> Path:
     """Where the root a manifest refers to (its ``panoramas``: repo id and content hash) is in
     ``parent``: the folder of its name as built; beside releases, its release with that content
-    hash (or its latest release, whose hash then differs)."""
+    hash (else the last of its releases by name, whose hash then differs)."""
     sibling = Path(parent) / ref["repo_id"].split("/")[-1]
     releases = [] if sibling.exists() else releases_of(parent, ref["repo_id"])
     return next((r for r in releases if read_record(r)["content_sha256"]
