@@ -24,12 +24,12 @@ from pathlib import Path
 from ..errors import PanoError
 from ..format.card import write_card
 from ..format.manifest import read_manifest, write_episodes, write_manifest, write_scene
-from .room import check_build
 from ..sizes import dir_size, human_size
 from .config import BuildConfig, generator_info
 from .estimate import check_disk, estimate, log_estimate
 from .executor import Executor, LocalExecutor
 from .kinds import DatasetKind, config_content, config_sha256, kinds_for, run_shard
+from .room import check_build
 from .shards import finished_shards, record_path
 from .staging import BOOKKEEPING, finish, locked, open_staging
 from .world import scene_and_map
