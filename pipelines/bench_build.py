@@ -36,7 +36,7 @@ from pano_dataset.build.kinds.trajectories import plan_goal, trajectory_frame
 from pano_dataset.build.run import build
 from pano_dataset.build.world import world
 from pano_dataset.expert.trajectories import execute
-from pano_dataset.format.features import FRAME_NS, STATE, png_bytes
+from pano_dataset.format.features import FRAME_NS, RGB, STATE, png_bytes
 from pano_dataset.format.writer import DataFile
 from pano_dataset.scenes import BUILTIN, load_scene
 from pano_dataset.sim.actions import ACTION_NAMES
@@ -80,7 +80,7 @@ def split(env: str, goals: int, resolution: int, mine: range) -> dict:
             t2 = time.perf_counter()
             frames = [trajectory_frame(v.rgb, v.depth, p, int(a), tr.goal.index, tr.goal.pose)
                       for p, a, v in zip(tr.poses, tr.actions, views, strict=True)]
-            data.add_episode(frames, pngs)
+            data.add_episode(frames, {RGB: pngs})
             t3 = time.perf_counter()
             with open_raw_log(config, Path(tmp) / f"episode-{k:06d}.mcap") as log:
                 log.write_plan(0, tr.plan)

@@ -33,10 +33,11 @@ def test_stock_loader_finds_the_roots_without_root(tiny_build):
     assert ds.num_frames == m["counts"]["frames"]
     item = ds[0]
     assert tuple(item["observation.images.rgb"].shape) == (3, 32, 32)
-    assert tuple(item["observation.depth"].shape) == (32, 32, 1)
+    assert tuple(item["observation.images.depth"].shape) == (1, 32, 32)
     assert float(item["action"].sum()) == 1.0
     stats = ds.meta.stats
-    for key in ("observation.images.rgb", "observation.depth", "observation.state", "action"):
+    for key in ("observation.images.rgb", "observation.images.depth", "observation.state",
+                "action"):
         assert key in stats and "mean" in stats[key]
     pano = LeRobotDataset(PANO)
     assert pano.num_episodes == 4 and pano.num_frames == 32
@@ -227,19 +228,19 @@ def test_raw_logs_beside_the_datasets_match_them_exactly(tiny_build):
     assert manifest(tiny_build["panoramas"])["raw_logs"]["files"] == 1
     import io
 
-    import pyarrow as pa
     import pyarrow.compute as pc
     from PIL import Image
 
-    table = frames_table(traj, ["observation.images.rgb", "observation.depth", "episode_index"])
+    from pano_dataset.format.features import decode_depth
+
+    table = frames_table(traj, ["observation.images.rgb", "observation.images.depth",
+                                "episode_index"])
     table = table.filter(pc.equal(table["episode_index"], 2))
     frames = read_frames(logs[2])
     assert len(frames) == table.num_rows
     pngs = table["observation.images.rgb"].combine_chunks().field("bytes").to_pylist()
-    depth = table["observation.depth"].combine_chunks()
-    if isinstance(depth.type, pa.ExtensionType):
-        depth = depth.storage
-    depth = np.asarray(depth.flatten().flatten().flatten()).reshape(len(frames), 32, 32)
+    depth = [decode_depth(b) for b in
+             table["observation.images.depth"].combine_chunks().field("bytes").to_pylist()]
     for k, got in enumerate(frames):
         np.testing.assert_array_equal(got["rgb"], np.asarray(Image.open(io.BytesIO(pngs[k]))))
         np.testing.assert_array_equal(got["depth"], depth[k])  # uint16 mm on both sides

@@ -31,7 +31,7 @@ def _column(table, name):
 
 @pytest.fixture(scope="module")
 def pairs(tiny_build):
-    cols = ["observation.state", "goal.pose", "goal.index", "label", "pair.kind",
+    cols = ["observation.state", "goal.pose", "goal.index", "next.reward", "pair.kind",
             "episode_index"]
     t = frames_table(tiny_build["goal_pairs"], cols)
     return {c: _column(t, c) for c in cols}
@@ -39,7 +39,7 @@ def pairs(tiny_build):
 
 def test_pair_labels_hold_on_the_stored_poses(pairs, house2_map, house2_sim):
     d = np.hypot(*(pairs["observation.state"][:, :2] - pairs["goal.pose"][:, :2]).T)
-    kind, label = pairs["pair.kind"][:, 0], pairs["label"][:, 0]
+    kind, label = pairs["pair.kind"][:, 0], pairs["next.reward"][:, 0]
     assert (label == (kind == POSITIVE)).all()
     assert (d[kind == POSITIVE] <= PAIR_SAMPLING.positive_radius).all()
     assert (d[kind != POSITIVE] >= PAIR_SAMPLING.negative_min).all()
@@ -68,13 +68,13 @@ def test_pairs_refer_to_their_goal_and_inherit_its_split(tiny_build, pairs):
     assert np.allclose(pairs["goal.pose"], goals[["goal_x", "goal_y", "goal_yaw"]].to_numpy()[
         pairs["goal.index"][:, 0].astype(int)], atol=1e-5)
     ds = LeRobotDataset("pano/house2-goal_pairs")
-    train = range(*map(int, ds.meta.info["splits"]["train"].split(":")))
+    train = range(*map(int, ds.meta.info.splits["train"].split(":")))
     test_goals = set(goals.index[goals["split"] == "test"])
     for e in range(ds.num_episodes):
         assert (e in train) == (int(rows["goal_index"][e]) not in test_goals)
     item = ds[0]
     assert tuple(item["observation.images.rgb"].shape) == (3, 32, 32)
-    assert {"label", "pair.kind", "goal.index", "goal.pose"} <= set(item)
+    assert {"next.reward", "pair.kind", "goal.index", "goal.pose"} <= set(item)
     m = manifest(tiny_build["goal_pairs"])["counts"]
     assert m["positives"] == 16 and m["hard_negatives"] + m["easy_negatives"] == 16
 
@@ -90,8 +90,9 @@ def test_autoencoder_views_are_free_and_split_90_10(tiny_build, house2_map, hous
         assert house2_map.is_free(x, y) and not house2_sim.collides(Pose2D(x, y, yaw))
     assert np.histogram(poses[:, 2], bins=4, range=(-np.pi, np.pi))[0].min() > 25  # headings
     ds = LeRobotDataset("pano/house2-autoencoder")
-    assert ds.meta.info["splits"] == {"train": "0:1", "test": "1:2"}
-    assert set(ds[0]) >= {"observation.images.rgb", "observation.depth", "observation.state"}
+    assert ds.meta.info.splits == {"train": "0:1", "test": "1:2"}
+    assert set(ds[0]) >= {"observation.images.rgb", "observation.images.depth",
+                          "observation.state"}
     assert "action" not in ds[0]
 
 
@@ -109,8 +110,8 @@ def test_raw_logs_of_pairs_carry_the_labels(tiny_build, pairs):
         n = {topics[c]: k for c, k in counts.items()}["/camera/rgb"]
         assert n <= 1000
         frames += n
-    assert frames == len(pairs["label"])
-    assert [lb["label"] for lb in labels] == pairs["label"][:, 0].astype(int).tolist()
+    assert frames == len(pairs["next.reward"])
+    assert [lb["label"] for lb in labels] == pairs["next.reward"][:, 0].astype(int).tolist()
     assert [lb["goal_index"] for lb in labels] == pairs["goal.index"][:, 0].astype(int).tolist()
     assert [lb["kind"] for lb in labels] == [PAIR_KINDS[int(k)] for k in pairs["pair.kind"][:, 0]]
 

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from helpers import episodes, frames_table, manifest
 
-from pano_dataset.format.features import PAIR_KINDS
+from pano_dataset.format.features import PAIR_KINDS, decode_depth
 from pano_dataset.read.show import draw, select
 
 
@@ -95,12 +95,12 @@ def test_panoramas_are_the_first_goals_in_view_order_45_degrees_apart(tiny_build
 
 def test_pairs_show_the_goal_view_nearest_in_heading(tiny_build, selection):
     t = frames_table(tiny_build["goal_pairs"], ["observation.images.rgb", "observation.state",
-                                                "goal.index", "label", "pair.kind",
+                                                "goal.index", "next.reward", "pair.kind",
                                                 "episode_index", "frame_index"])
     key = list(zip(_column(t, "episode_index")[:, 0].astype(int),
                    _column(t, "frame_index")[:, 0].astype(int), strict=True))
     state, goal, label, kind = (_column(t, c) for c in ("observation.state", "goal.index",
-                                                         "label", "pair.kind"))
+                                                         "next.reward", "pair.kind"))
     images = _rgb(t)
     p = frames_table(tiny_build["panoramas"], ["observation.images.rgb", "observation.state",
                                                "episode_index", "view.index"])
@@ -127,7 +127,8 @@ def test_pairs_show_the_goal_view_nearest_in_heading(tiny_build, selection):
 
 
 def test_autoencoder_views_are_frames_of_the_root(tiny_build, selection):
-    t = frames_table(tiny_build["autoencoder"], ["observation.images.rgb", "observation.depth",
+    t = frames_table(tiny_build["autoencoder"], ["observation.images.rgb",
+                                                 "observation.images.depth",
                                                  "observation.state", "episode_index",
                                                  "frame_index"])
     key = list(zip(_column(t, "episode_index")[:, 0].astype(int),
@@ -140,7 +141,7 @@ def test_autoencoder_views_are_frames_of_the_root(tiny_build, selection):
         i = key.index((e, f))
         np.testing.assert_array_equal(v.poses[n], state[i])
         np.testing.assert_array_equal(v.images[n], images[i])
-        depth = np.asarray(t["observation.depth"][i].as_py(), np.uint16)[..., 0]
+        depth = decode_depth(t["observation.images.depth"][i].as_py()["bytes"])
         np.testing.assert_array_equal(v.depth[n], depth)
 
 

@@ -42,7 +42,7 @@ def _episodes(kind: str, lengths: list[int], res: int = RES) -> list[list[dict]]
 
 
 def _stock(root, repo_id, kind, episodes, n_train, res):
-    """The same frames through lerobot 0.4.4's own writer."""
+    """The same frames through lerobot's own writer."""
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
     ds = LeRobotDataset.create(repo_id, fps=10, features=get_kind(kind).features(res), root=root,
@@ -63,8 +63,12 @@ def _assert_same_stats(a: dict, b: dict) -> None:
     for key in a:
         assert a[key].keys() == b[key].keys(), key
         for stat in a[key]:
-            np.testing.assert_array_equal(np.asarray(a[key][stat]), np.asarray(b[key][stat]),
-                                          err_msg=f"{key}/{stat}")
+            # pano counts pixel values and sums them exactly; lerobot 0.6 accumulates float32
+            # pixels row by row (numpy's axis-0 mean), which drifts by up to ~1e-3 of a std
+            # over the ~100K pixels of an episode's sampled images (test_lerobot06.py checks
+            # pano's against exact float64 sums)
+            np.testing.assert_allclose(np.asarray(a[key][stat]), np.asarray(b[key][stat]),
+                                       rtol=5e-3, atol=0, err_msg=f"{key}/{stat}")
 
 
 @pytest.mark.parametrize("kind,lengths,res", [
@@ -88,7 +92,7 @@ def test_stock_loader_sees_the_same_dataset_as_from_lerobots_writer(tmp_path, ki
     info_o = json.loads((tmp_path / "pano/meta/info.json").read_text())
     assert info_o == info_s
     assert ours.features == stock.features
-    _assert_same_stats(ours.meta.stats, stock.meta.stats)  # exactly, float32 as float32
+    _assert_same_stats(ours.meta.stats, stock.meta.stats)
     assert len(ours) == len(stock) == sum(lengths)
     assert ours.num_episodes == stock.num_episodes
     for k in range(len(stock)):
@@ -101,13 +105,18 @@ def test_stock_loader_sees_the_same_dataset_as_from_lerobots_writer(tmp_path, ki
             else:
                 assert a[key] == b[key], (k, key)
 
-    # the episodes table: every column, per-episode stats included, exactly
+    # the episodes table: every column exactly, but the float stats of images (see above)
     ep_s = pq.read_table(tmp_path / "stock/meta/episodes/chunk-000/file-000.parquet")
     ep_o = pq.read_table(tmp_path / "pano/meta/episodes/chunk-000/file-000.parquet")
     assert ep_o.schema.names == ep_s.schema.names
     assert ep_o.schema.equals(ep_s.schema, check_metadata=False)
+    images = tuple(f"stats/{k}/" for k, ft in ours.features.items() if ft["dtype"] == "image")
     for name in ep_s.schema.names:
-        assert ep_o[name].to_pylist() == ep_s[name].to_pylist(), name
+        if name.startswith(images) and not name.endswith("/count"):
+            np.testing.assert_allclose(np.array(ep_o[name].to_pylist()),
+                                       np.array(ep_s[name].to_pylist()), rtol=5e-3, err_msg=name)
+        else:
+            assert ep_o[name].to_pylist() == ep_s[name].to_pylist(), name
     # the data files: same arrow schema and Hugging Face features (lerobot's file adds the
     # fingerprint of its temporary in-memory dataset, which nothing reads)
     data_s = pq.ParquetFile(tmp_path / "stock/data/chunk-000/file-000.parquet")

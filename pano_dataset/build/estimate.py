@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import PanoError
-from ..format.features import frame, png_bytes, view_features
+from ..format.features import RGB, frame, png_bytes, view_features
 from ..format.writer import DataFile
 from ..sizes import human_size
 from .config import BuildConfig
@@ -47,7 +47,7 @@ def probe_bytes(config: BuildConfig, poses: list | None) -> tuple[float, float, 
     pngs = [png_bytes(v.rgb) for _, v in views]
     with tempfile.TemporaryDirectory() as tmp:
         data = DataFile(Path(tmp), 0, view_features(config.resolution), 0, 0)
-        data.add_episode([frame(v.rgb, v.depth, p) for p, v in views], pngs)
+        data.add_episode([frame(v.rgb, v.depth, p) for p, v in views], {RGB: pngs})
         stored = data.close()["size"]
     zstd = zstandard.ZstdCompressor()
     raw = sum(len(b) for b in pngs) + sum(len(zstd.compress(v.depth.tobytes())) for _, v in views)

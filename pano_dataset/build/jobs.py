@@ -16,7 +16,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from .. import __version__
-from ..format.features import FRAME_NS, frame, png_bytes
+from ..format.features import FRAME_NS, RGB, frame, png_bytes
 from ..format.rawlog import RawLogWriter
 from ..format.writer import DataFile
 from ..hashing import file_sha256
@@ -62,7 +62,7 @@ def write_shard(config: BuildConfig, shard: Shard, staging: Path, features: dict
     summary (the main process reads the rest from the file)."""
     data = DataFile(staging, shard.number, features, shard.first_episode, shard.first_index)
     try:
-        records = [data.add_episode(frames, pngs) for frames, pngs in episodes]
+        records = [data.add_episode(frames, {RGB: pngs}) for frames, pngs in episodes]
         if log is not None:
             log.close()
     except BaseException:

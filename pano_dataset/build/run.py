@@ -71,11 +71,21 @@ def plan_kinds(config: BuildConfig) -> list[KindPlan]:
             plans.append(KindPlan(kind, root, "up to date"))
         elif config.overwrite:
             plans.append(KindPlan(kind, root, "rebuild"))
+        elif manifest is not None and _major(manifest.get("dataset_version")) != _major(
+                kind.version):
+            raise PanoError(f"{root} holds {kind.name} version {manifest.get('dataset_version')}; "
+                            f"this pano writes {kind.version} ({kind.changelog.get(kind.version)}"
+                            "): use --overwrite to rebuild it (or --out to build elsewhere)")
         else:
             what = "a dataset built with another config" if manifest else "files pano did not write"
             raise PanoError(f"{root} holds {what}; use --overwrite to replace it "
                             "(or --out / --repo-prefix to build elsewhere)")
     return plans
+
+
+def _major(version) -> str:
+    """A SemVer's major part ('' where there is none)."""
+    return str(version or "").split(".")[0]
 
 
 def _counts(config: BuildConfig, kind: DatasetKind, rows: list[dict], frames: int,

@@ -14,7 +14,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from ..sim.simulator import PANORAMA_VIEWS
-from .features import GOAL_INDEX, MEANINGS
+from .features import ACTION, GOAL_INDEX, MEANINGS, RGB, STATE
 
 if TYPE_CHECKING:
     from ..build.kinds import DatasetKind
@@ -81,6 +81,58 @@ def _load(manifest: dict) -> str:
     return "\n".join(code)
 
 
+def train_episodes(n_train: int) -> str:
+    """``--dataset.episodes`` of the train split (``lerobot-train`` ignores ``info.json``'s
+    splits; pano puts train episodes first, so they are ``0 .. n_train - 1``)."""
+    return f"--dataset.episodes=[{','.join(map(str, range(n_train)))}]"
+
+
+def act_args(manifest: dict, root: str) -> list[str]:
+    """``lerobot-train`` arguments of stock ACT on a root with actions: the RGB camera and the
+    pose as inputs (ACT's ResNet takes 3-channel images, and the depth map is a camera of
+    one), the train episodes only, offline."""
+    res = manifest["config"]["resolution"]
+    inputs = {RGB: {"type": "VISUAL", "shape": [3, res, res]},
+              STATE: {"type": "STATE", "shape": [3]}}
+    return [f"--dataset.repo_id={manifest['repo_id']}", f"--dataset.root={root}",
+            train_episodes(manifest["counts"]["train_episodes"]),
+            "--dataset.use_imagenet_stats=false", "--policy.type=act",
+            f"--policy.input_features={json.dumps(inputs)}",
+            "--policy.pretrained_backbone_weights=null", "--policy.push_to_hub=false",
+            "--env_eval_freq=0"]
+
+
+def viz_args(manifest: dict, root: str, episode: int = 0) -> list[str]:
+    """``lerobot-dataset-viz`` arguments showing one episode, RGB and depth (in metres)."""
+    return [f"--repo-id={manifest['repo_id']}", f"--root={root}", f"--episode-index={episode}"]
+
+
+def _recipes(manifest: dict, kind: DatasetKind) -> list[str]:
+    """The card's 'Train and look with LeRobot' section: lerobot's own tools on this root."""
+    import shlex
+
+    name = manifest["repo_id"].split("/")[-1]
+    n = manifest["counts"]["train_episodes"]
+    lines = ["## Train and look with LeRobot", "",
+             "Look at an episode, RGB and depth (rerun; `--save 1 --output-dir DIR` writes an "
+             "`.rrd` file instead of opening a viewer):", "", "```bash",
+             "lerobot-dataset-viz " + " ".join(map(shlex.quote, viz_args(manifest, name))),
+             "```", ""]
+    if ACTION in kind.features(manifest["config"]["resolution"]):
+        args = [a if not a.startswith("--dataset.episodes=") else
+                f"--dataset.episodes=\"$(python -c 'print(list(range({n})))')\""
+                for a in act_args(manifest, name)]
+        lines += ["Stock ACT on the train split (episodes 0-"
+                  f"{n - 1}: `lerobot-train` ignores `info.json`'s splits), the RGB camera and "
+                  "the pose as its inputs (its ResNet takes 3-channel images; the depth map is "
+                  "a 1-channel camera):", "", "```bash",
+                  "lerobot-train " + " \\\n    ".join(
+                      a if a.startswith("--dataset.episodes=") else shlex.quote(a)
+                      for a in args) + " \\\n    --policy.device=cpu --output_dir=outputs/act",
+                  "```", ""]
+    return lines
+
+
 def card_text(manifest: dict, kind: DatasetKind) -> str:
     """The card of the root ``manifest`` describes (its ``files`` not needed), of ``kind``."""
     c, cfg = manifest["counts"], manifest["config"]
@@ -107,6 +159,7 @@ def card_text(manifest: dict, kind: DatasetKind) -> str:
         f"| scene sha256 | `{manifest['scene_sha256']}` |",
         f"| scene licence | {licence} |",
         f"| dataset version | {manifest['dataset_version']} ({VERSIONING}) |",
+        *[f"| changes in {v} | {text} |" for v, text in kind.changelog.items()],
         f"| built by | {built_by} |",
         f"| command | `{manifest['command'] or '(called from Python)'}` |",
         f"| seed | {manifest['seed']} |",
@@ -121,9 +174,10 @@ def card_text(manifest: dict, kind: DatasetKind) -> str:
         "| `timestamp`, `frame_index`, `episode_index`, `index`, `task_index` | lerobot's own "
         "| |",
         "", "## Load it", "",
-        "With [LeRobot](https://github.com/huggingface/lerobot) 0.4.4, offline (nothing in "
+        "With [LeRobot](https://github.com/huggingface/lerobot) 0.6, offline (nothing in "
         "this folder is executed: parquet, JSON, PNG, YAML, MCAP only):", "",
         "```python", _load(manifest), "```", "",
+        *_recipes(manifest, kind),
         "## Files", "",
         "- `meta/`, `data/`: the LeRobot v3.0 dataset (images as PNG inside the parquet)",
         f"- {raw}",

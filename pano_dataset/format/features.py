@@ -17,22 +17,25 @@ FRAME_NS = 1_000_000_000 // FPS  # simulated nanoseconds per frame (raw-log log 
 TASK = "navigate to the goal shown by the panorama"
 POSE_NAMES = ["x", "y", "yaw"]
 PNG_LEVEL = 1  # zlib level of stored PNGs: level 6 (lerobot's) is 2.5x slower, 15 % smaller
+DEPTH_UNIT = "mm"  # depth maps' unit in the datasets and the raw logs (uint16: 0-65.535 m)
 
 # feature keys
 RGB = "observation.images.rgb"
-DEPTH = "observation.depth"
+DEPTH = "observation.images.depth"
 STATE = "observation.state"
 ACTION = "action"
 GOAL_INDEX = "goal.index"
 GOAL_POSE = "goal.pose"
 VIEW_INDEX = "view.index"
-LABEL = "label"
+REWARD = "next.reward"  # goal pairs: 1.0 at the goal, the key lerobot's reward classifier reads
 PAIR_KIND = "pair.kind"
 
 # one line per feature, for dataset cards (docs/dataset-format.md has the full story)
 MEANINGS = {
     RGB: "camera view, PNG in the parquet; loads as float32 (3, H, W) in [0, 1]",
-    DEPTH: "z-depth in millimetres, 0 = no return; loads as int64",
+    DEPTH: "z-depth in millimetres, 0 = no return: LeRobot's native depth map (16-bit PNG, "
+           "lossless); loads as float32 (1, H, W) in the loader's depth_output_unit (lerobot "
+           "0.6) or int16 mm (lerobot 0.4)",
     STATE: "ground-truth pose [x, y, yaw] of the view (m, rad, map frame); the paper's "
            "networks never read it",
     ACTION: f"one-hot [{', '.join(ACTION_NAMES)}]: the expert's action at this frame",
@@ -40,8 +43,8 @@ MEANINGS = {
     GOAL_POSE: "the goal location and its panorama's view-0 heading [x, y, yaw]",
     VIEW_INDEX: f"which of the goal's {PANORAMA_VIEWS} views (heading view 0 + k x "
                 f"{360 // PANORAMA_VIEWS} deg)",
-    LABEL: f"1 when the view is within {PAIR_SAMPLING.positive_radius} m of the goal (a "
-           "positive), else 0",
+    REWARD: f"1.0 when the view is within {PAIR_SAMPLING.positive_radius} m of the goal (a "
+            "positive pair: the goal checker's label), else 0.0",
     PAIR_KIND: f"0 {PAIR_KINDS[0]} (within {PAIR_SAMPLING.positive_radius} m), 1 hard negative "
                f"({PAIR_SAMPLING.negative_min:g}-{PAIR_SAMPLING.hard_max:g} m, goal in sight), "
                f"2 easy negative (at least {PAIR_SAMPLING.negative_min:g} m)",
@@ -55,9 +58,34 @@ def image(resolution: int) -> dict:
 
 
 def depth(resolution: int) -> dict:
-    """A depth camera: uint16 millimetres, (H, W, 1)."""
-    return {"dtype": "uint16", "shape": (resolution, resolution, 1),
-            "names": ["height", "width", "channels"]}
+    """A depth camera: LeRobot's native depth map, (H, W, 1) 16-bit millimetres."""
+    return {"dtype": "image", "shape": (resolution, resolution, 1),
+            "names": ["height", "width", "channels"],
+            "info": {"is_depth_map": True, "depth_unit": DEPTH_UNIT}}
+
+
+def is_depth_map(feature: dict) -> bool:
+    """Whether an ``image`` feature is a depth map (LeRobot's flag)."""
+    return bool((feature.get("info") or {}).get("is_depth_map"))
+
+
+def encode_image(feature: dict, array: np.ndarray) -> bytes:
+    """The bytes an image feature's frame is stored as: PNG, 8-bit RGB or a 16-bit depth
+    map."""
+    return depth_bytes(array) if is_depth_map(feature) else png_bytes(array)
+
+
+def depth_bytes(depth_mm: np.ndarray) -> bytes:
+    """A uint16 depth frame ((H, W) or (H, W, 1) mm) as the 16-bit grey PNG stored: lossless,
+    5x smaller than lerobot's own uncompressed TIFF and as fast to decode, and read back by
+    lerobot (PIL mode ``I;16``) as exact millimetres (docs/dataset-format.md)."""
+    import cv2
+
+    plane = np.ascontiguousarray(depth_mm.reshape(depth_mm.shape[:2]), np.uint16)
+    ok, buf = cv2.imencode(".png", plane, [cv2.IMWRITE_PNG_COMPRESSION, PNG_LEVEL])
+    if not ok:
+        raise ValueError("depth encoding failed")
+    return buf.tobytes()
 
 
 def vector(dtype: str, names: list[str]) -> dict:
@@ -79,6 +107,16 @@ def png_bytes(rgb: np.ndarray) -> bytes:
     if not ok:
         raise ValueError("PNG encoding failed")
     return buf.tobytes()
+
+
+def decode_depth(data: bytes) -> np.ndarray:
+    """A stored depth map's bytes back to its uint16 (H, W) millimetres."""
+    import cv2
+
+    depth_mm = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_UNCHANGED)
+    if depth_mm is None or depth_mm.dtype != np.uint16:
+        raise ValueError("not a 16-bit depth map")
+    return depth_mm
 
 
 def frame(rgb: np.ndarray, depth_mm: np.ndarray, pose, **values) -> dict:

@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .features import FPS, RGB, TASK, png_bytes
+from .features import FPS, TASK, encode_image, is_depth_map
 
 CHUNK_FILES = 1000  # lerobot's chunks_size: files per data/chunk-CCC folder
 # parquet codec of the data files: zstd without dictionaries writes house1's 128² frames 15 %
@@ -39,76 +39,68 @@ def data_file(number: int) -> str:
 
 def lerobot_features(features: dict) -> dict:
     """The full feature dict lerobot stores: a kind's own and lerobot's default columns."""
-    from lerobot.datasets.utils import DEFAULT_FEATURES
+    from lerobot.utils.constants import DEFAULT_FEATURES
 
     return {**features, **DEFAULT_FEATURES}
 
 
-def _counted_stats(counts: list[np.ndarray], dtype, axis, keepdims: bool, sample_count: int,
-                   shape: tuple) -> dict:
-    """lerobot's ``get_feature_stats`` of an unsigned 8/16-bit array, from the count of each
-    value per channel (``counts[c][v]``): the same numbers its ``RunningQuantileStats`` gets
-    from the array itself (float64 sums of integers are exact; ``x**2`` wraps in the array's
-    dtype as lerobot's does; its histogram bins each value by the same edges), without the
-    float64 copies and sorts of millions of samples that make up most of a frame's writing
-    cost at 128² and above."""
+def _counted_stats(counts: list[np.ndarray], sample_count: int) -> dict:
+    """lerobot's ``get_feature_stats`` of (N, C, H, W) unsigned 8/16-bit images over axes
+    (0, 2, 3), from the count of each value per channel (``counts[c][v]``): the numbers its
+    ``RunningQuantileStats`` gets from the pixels cast to float32 (the same min, max, bin
+    edges and histogram; mean and mean of squares exact, then float32 as lerobot keeps them),
+    without the float32 copy and histogram of millions of samples that would make up most of a
+    frame's writing cost at 128² and above."""
     from lerobot.datasets.compute_stats import RunningQuantileStats, _reshape_stats_by_axis
 
     levels = np.arange(len(counts[0]), dtype=np.int64)
-    squares = (levels * levels) % len(levels)
     present = [np.flatnonzero(c) for c in counts]
     n = int(counts[0].sum())
     rs = RunningQuantileStats()
     rs._count = n
-    rs._min = np.array([p[0] for p in present], dtype)
-    rs._max = np.array([p[-1] for p in present], dtype)
-    rs._mean = np.array([float(int(levels[p] @ c[p])) for p, c in zip(present, counts,
-                                                                        strict=True)]) / n
-    rs._mean_of_squares = np.array([float(int(squares[p] @ c[p])) for p, c in
-                                    zip(present, counts, strict=True)]) / n
+    rs._min = np.array([p[0] for p in present], np.float32)
+    rs._max = np.array([p[-1] for p in present], np.float32)
+    rs._mean = np.array([int(levels[p] @ c[p]) / n for p, c in zip(present, counts, strict=True)],
+                        np.float32)
+    rs._mean_of_squares = np.array([int((levels[p] ** 2) @ c[p]) / n
+                                    for p, c in zip(present, counts, strict=True)], np.float32)
     rs._bin_edges = [np.linspace(rs._min[i] - 1e-10, rs._max[i] + 1e-10,
                                  rs._num_quantile_bins + 1) for i in range(len(counts))]
-    rs._histograms = [np.histogram(levels[p], bins=e, weights=c[p].astype(np.float64))[0]
+    rs._histograms = [np.histogram(levels[p].astype(np.float32), bins=e,
+                                   weights=c[p].astype(np.float64))[0]
                       for p, c, e in zip(present, counts, rs._bin_edges, strict=True)]
     stats = rs.get_statistics()
     stats["count"] = np.array([sample_count])
-    return _reshape_stats_by_axis(stats, axis, keepdims, shape)
+    return _reshape_stats_by_axis(stats, (0, 2, 3), True, (sample_count, len(counts), 1, 1))
 
 
-def _image_stats(images: np.ndarray) -> dict:
-    """lerobot's stats of an episode's (N, H, W, 3) uint8 images: the frames and downsampling
-    ``compute_episode_stats`` takes from its image files, normalized to [0, 1]."""
+def _image_stats(images: np.ndarray, depth_map: bool) -> dict:
+    """lerobot's stats of an episode's (N, H, W, C) images: the frames and downsampling
+    ``compute_episode_stats`` samples, per channel, RGB normalized to [0, 1] and depth maps in
+    their unit."""
     from lerobot.datasets.compute_stats import auto_downsample_height_width, sample_indices
 
-    counts = [np.zeros(256, np.int64) for _ in range(3)]
-    shape = None
-    for k in sample_indices(len(images)):
+    picks = sample_indices(len(images))
+    levels = 65536 if images.dtype == np.uint16 else 256
+    counts = [np.zeros(levels, np.int64) for _ in range(images.shape[-1])]
+    for k in picks:
         img = auto_downsample_height_width(images[k].transpose(2, 0, 1))
-        shape = img.shape
-        for c in range(3):
-            counts[c] += np.bincount(img[c].ravel(), minlength=256)
-    n = len(sample_indices(len(images)))
-    stats = _counted_stats(counts, np.uint8, (0, 2, 3), True, n, (n, *shape))
-    return {k: v if k == "count" else np.squeeze(v / 255.0, axis=0) for k, v in stats.items()}
-
-
-def _depth_stats(depth: np.ndarray) -> dict:
-    """lerobot's stats of an episode's (N, H, W, 1) uint16 depth: over every pixel."""
-    counts = [np.bincount(depth.ravel(), minlength=65536)]
-    return _counted_stats(counts, np.uint16, 0, False, len(depth), depth.shape)
+        for c, channel in enumerate(img):
+            counts[c] += np.bincount(channel.ravel(), minlength=levels)
+    stats = _counted_stats(counts, len(picks))
+    scale = 1.0 if depth_map else 255.0
+    return {k: v if k == "count" else np.squeeze(v / scale, axis=0) for k, v in stats.items()}
 
 
 def episode_stats(columns: dict[str, np.ndarray], feats: dict) -> dict:
-    """lerobot's per-episode stats of an episode's columns (images as uint8 arrays): its own
-    ``compute_episode_stats`` for the small columns, value counts for images and depth."""
+    """lerobot's per-episode stats of an episode's columns (images as arrays): its own
+    ``compute_episode_stats`` for the small columns, value counts for images."""
     from lerobot.datasets.compute_stats import compute_episode_stats
 
-    special = {k: (_image_stats if ft["dtype"] == "image" else _depth_stats)
-               for k, ft in feats.items()
-               if ft["dtype"] == "image" or (ft["dtype"] == "uint16" and len(ft["shape"]) == 3)}
-    stats = compute_episode_stats({k: v for k, v in columns.items() if k not in special},
-                                  {k: ft for k, ft in feats.items() if k not in special})
-    stats.update({k: fn(columns[k]) for k, fn in special.items()})
+    images = [k for k, ft in feats.items() if ft["dtype"] == "image"]
+    stats = compute_episode_stats({k: v for k, v in columns.items() if k not in images},
+                                  {k: ft for k, ft in feats.items() if k not in images})
+    stats.update({k: _image_stats(columns[k], is_depth_map(feats[k])) for k in images})
     return {k: stats[k] for k in feats if k in stats}  # lerobot's order: the features'
 
 
@@ -134,7 +126,7 @@ class DataFile:
     def __init__(self, root: Path, number: int, features: dict, first_episode: int,
                  first_index: int) -> None:
         import pyarrow.parquet as pq
-        from lerobot.datasets.utils import get_hf_features_from_features
+        from lerobot.datasets.feature_utils import get_hf_features_from_features
 
         self.root = Path(root)
         self.rel = data_file(number)
@@ -150,21 +142,25 @@ class DataFile:
         self.episode = first_episode
         self.index = first_index
 
-    def add_episode(self, frames: list[dict], pngs: list[bytes] | None = None) -> dict:
-        """Append one episode (LeRobot frames as ``features.frame`` makes them; ``pngs``: the
-        RGB images already PNG-encoded, else they are encoded here)."""
+    def add_episode(self, frames: list[dict], encoded: dict[str, list[bytes]] | None = None
+                    ) -> dict:
+        """Append one episode (LeRobot frames as ``features.frame`` makes them; ``encoded``:
+        images already encoded, by key (the RGB PNGs the raw log shares); the others are
+        encoded here)."""
         from ..hashing import hash_table
 
         n = len(frames)
-        if pngs is None:
-            pngs = [png_bytes(f[RGB]) for f in frames]
+        encoded = dict(encoded or {})
+        for key, ft in self.features.items():
+            if ft["dtype"] == "image" and key not in encoded:
+                encoded[key] = [encode_image(ft, f[key]) for f in frames]
         columns = {k: np.stack([f[k] for f in frames]) for k in frames[0] if k != "task"}
         columns.update({
             "timestamp": np.arange(n) / FPS,  # float64 for the stats, as lerobot's buffer
             "frame_index": np.arange(n), "episode_index": np.full(n, self.episode),
             "index": np.arange(self.index, self.index + n), "task_index": np.zeros(n, np.int64),
         })
-        table = self._table(columns, pngs)
+        table = self._table(columns, encoded)
         self._writer.write_table(table)
         hash_table(self._values, table)
         record = {"episode_index": self.episode, "tasks": [TASK], "length": n,
@@ -176,16 +172,16 @@ class DataFile:
         self.index += n
         return record
 
-    def _table(self, columns: dict[str, np.ndarray], pngs: list[bytes]):
+    def _table(self, columns: dict[str, np.ndarray], encoded: dict[str, list[bytes]]):
         import pyarrow as pa
 
         arrays = []
         for field in self.schema:
             key, ft = field.name, self.features[field.name]
-            if ft["dtype"] == "image":
-                names = [f"frame-{k:06d}.png" for k in range(len(pngs))]
+            if ft["dtype"] == "image":  # lerobot's struct: the file's bytes and its name
+                names = [f"frame-{k:06d}.png" for k in range(len(encoded[key]))]
                 arrays.append(pa.StructArray.from_arrays(
-                    [pa.array(pngs, pa.binary()), pa.array(names, pa.string())],
+                    [pa.array(encoded[key], pa.binary()), pa.array(names, pa.string())],
                     names=["bytes", "path"]))
             elif isinstance(field.type, pa.ExtensionType):  # datasets' ArrayND: nested lists
                 values = np.ascontiguousarray(columns[key], ft["dtype"])
@@ -220,8 +216,9 @@ def write_meta(root: Path, repo_id: str, features: dict, episodes, n_train: int)
     episode order), with lerobot's own metadata writer; then the train/test split, which
     lerobot resets: episodes [0, n_train) are train. Returns the number of frames."""
     from lerobot.datasets.compute_stats import aggregate_stats
-    from lerobot.datasets.lerobot_dataset import LeRobotDatasetMetadata
-    from lerobot.datasets.utils import flatten_dict, write_info, write_stats
+    from lerobot.datasets.dataset_metadata import LeRobotDatasetMetadata
+    from lerobot.datasets.io_utils import write_info, write_stats
+    from lerobot.utils.utils import flatten_dict
 
     root = Path(root)
     tmp = root / ".meta.partial"
@@ -239,9 +236,9 @@ def write_meta(root: Path, repo_id: str, features: dict, episodes, n_train: int)
         stats = ep_stats if stats is None else aggregate_stats([stats, ep_stats])
         count += 1
         frames += record["length"]
-    meta._close_writer()
-    meta.info.update(total_episodes=count, total_frames=frames, total_tasks=1,
-                     splits={"train": f"0:{n_train}", "test": f"{n_train}:{count}"})
+    meta.finalize()
+    meta.info.total_episodes, meta.info.total_frames, meta.info.total_tasks = count, frames, 1
+    meta.info.splits = {"train": f"0:{n_train}", "test": f"{n_train}:{count}"}
     write_info(meta.info, tmp)
     if stats is not None:
         write_stats(stats, tmp)

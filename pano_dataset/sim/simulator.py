@@ -9,9 +9,9 @@ body (it would be drawn in its own camera).
 from __future__ import annotations
 
 import contextlib
+import importlib.util
 import math
 import os
-import pkgutil
 import sys
 from dataclasses import dataclass
 
@@ -117,9 +117,10 @@ class Simulator:
         p = self._p
         self._plugin = -1
         if self.renderer == "egl":
-            egl = pkgutil.get_loader("eglRenderer")
+            egl = importlib.util.find_spec("eglRenderer")
             # the plugin must be loaded before any visual shape is created
-            self._plugin = p.loadPlugin(egl.get_filename(), "_eglRendererPlugin") if egl else -1
+            self._plugin = (p.loadPlugin(egl.origin, "_eglRendererPlugin") if egl and egl.origin
+                            else -1)
             if self._plugin < 0:
                 raise PanoError("the EGL renderer plugin could not be loaded; use renderer='tiny'")
         self._render_flag = (pybullet.ER_BULLET_HARDWARE_OPENGL if self.renderer == "egl"

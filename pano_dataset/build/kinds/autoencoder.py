@@ -11,7 +11,7 @@ from ..config import BuildConfig, check_count
 from ..jobs import Stills, stills_shard
 from ..shards import EPISODES_PER_SHARD, Shard, chunks, episode_shards
 from ..world import STREAM_VIEWS, seeded, world
-from .base import DatasetKind, KindEstimate, register_kind
+from .base import NATIVE_DEPTH, DatasetKind, KindEstimate, register_kind
 
 VIEWS_PER_EPISODE = 100  # views are grouped into episodes of this many frames
 TEST_FRACTION = 0.1  # the paper's 90/10 split of the views (here by episode: views are iid)
@@ -20,7 +20,8 @@ TEST_FRACTION = 0.1  # the paper's 90/10 split of the views (here by episode: vi
 @register_kind
 class Autoencoder(DatasetKind):
     name = "autoencoder"
-    version = "1.0.0"
+    version = "2.0.0"
+    changelog = {"2.0.0": NATIVE_DEPTH, "1.0.0": "first release"}
     uses_goals = False
     summary = ("RGBD views at random collision-free poses with uniform headings, in episodes "
                f"of {VIEWS_PER_EPISODE} views, for training the RGBD autoencoder (the paper: "

@@ -57,6 +57,8 @@ class DatasetKind:
     """The dataset card's line on how train and test are split."""
     meanings: ClassVar[dict[str, str]] = {}
     """Card lines of the features it adds beyond those of ``format.features.MEANINGS``."""
+    changelog: ClassVar[dict[str, str]] = {}
+    """What each version changed, newest first (the card prints it)."""
 
     # ------------------------------------------------------------------ what the data is
     def features(self, resolution: int) -> dict:
@@ -116,6 +118,12 @@ class DatasetKind:
         """What the end-of-build summary says of it beyond episodes, frames and size."""
         return []
 
+
+# the 2.0.0 change every kind shares
+NATIVE_DEPTH = ("depth is LeRobot's native depth map observation.images.depth (16-bit PNG in "
+                "mm, is_depth_map) instead of the uint16 array observation.depth; stats as "
+                "lerobot 0.6 computes them (image std per channel, depth in mm)")
+PANO_1_1 = "dataset card, scene_source in the manifest, raw-log metadata naming"
 
 KINDS: dict[str, DatasetKind] = {}  # registration order = build order
 

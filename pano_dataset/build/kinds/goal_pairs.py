@@ -6,15 +6,17 @@ import math
 from collections import Counter
 from pathlib import Path
 
+import numpy as np
+
 from ...errors import PanoError
 from ...expert.feasibility import lacking_easy_negatives
 from ...expert.pairs import PAIR_KINDS, PAIR_SAMPLING, sample_pairs
 from ...format.features import (
     GOAL_INDEX,
     GOAL_POSE,
-    LABEL,
     PAIR_KIND,
     POSE_NAMES,
+    REWARD,
     index_value,
     vector,
 )
@@ -22,7 +24,14 @@ from ..config import BuildConfig
 from ..jobs import Stills, stills_shard
 from ..shards import EPISODES_PER_SHARD, Shard, episode_shards, share
 from ..world import STREAM_PAIRS, seeded, world
-from .base import DatasetKind, KindEstimate, goal_row, register_kind, rejection_text
+from .base import (
+    NATIVE_DEPTH,
+    DatasetKind,
+    KindEstimate,
+    goal_row,
+    register_kind,
+    rejection_text,
+)
 
 FRAMES_PER_EPISODE = 100  # a goal's pairs are cut into episodes of at most this many frames
 
@@ -30,8 +39,11 @@ FRAMES_PER_EPISODE = 100  # a goal's pairs are cut into episodes of at most this
 @register_kind
 class GoalPairs(DatasetKind):
     name = "goal_pairs"
-    version = "1.0.0"
+    version = "2.0.0"
     needs = ("panoramas",)
+    changelog = {"2.0.0": f"{NATIVE_DEPTH}; next.reward (float32, 1.0 at the goal) replaces "
+                          "label (int64), so lerobot's reward classifier trains on it",
+                 "1.0.0": "first release"}
     summary = ("Current views for the goal checker, each paired with a goal of the goal set "
                "(its panorama: episode goal.index of the panoramas root): positives within "
                f"{PAIR_SAMPLING.positive_radius} m of the goal (any heading); negatives at least "
@@ -43,7 +55,7 @@ class GoalPairs(DatasetKind):
 
     def features(self, resolution: int) -> dict:
         return {**super().features(resolution), GOAL_INDEX: vector("int64", ["goal_index"]),
-                GOAL_POSE: vector("float32", POSE_NAMES), LABEL: vector("int64", ["at_goal"]),
+                GOAL_POSE: vector("float32", POSE_NAMES), REWARD: vector("float32", ["at_goal"]),
                 PAIR_KIND: vector("int64", ["pair_kind"])}
 
     def content(self, config: BuildConfig) -> dict:
@@ -90,7 +102,7 @@ class GoalPairs(DatasetKind):
             kinds = Counter(p.kind for p in pairs)
             episodes.append(Stills(
                 [p.pose for p in pairs],
-                [{LABEL: index_value(p.label), PAIR_KIND: index_value(p.kind),
+                [{REWARD: np.array([p.label], np.float32), PAIR_KIND: index_value(p.kind),
                   GOAL_INDEX: index_value(g), GOAL_POSE: goal.pose.as_array()} for p in pairs],
                 {"index": str(e), "goal_index": str(g), "split": goal.split}, goal=goal.pose,
                 pairs=[{"label": p.label, "kind": PAIR_KINDS[p.kind], "goal_index": g}

@@ -11,7 +11,7 @@ from ..config import BuildConfig
 from ..jobs import Stills, stills_shard
 from ..shards import Shard, chunks
 from ..world import world
-from .base import DatasetKind, KindEstimate, goal_row, register_kind
+from .base import NATIVE_DEPTH, PANO_1_1, DatasetKind, KindEstimate, goal_row, register_kind
 
 GOALS_PER_SHARD = 125  # 1000 frames: one data file and one raw log file per shard
 
@@ -19,7 +19,8 @@ GOALS_PER_SHARD = 125  # 1000 frames: one data file and one raw log file per sha
 @register_kind
 class Panoramas(DatasetKind):
     name = "panoramas"
-    version = "1.1.0"
+    version = "2.0.0"
+    changelog = {"2.0.0": NATIVE_DEPTH, "1.1.0": PANO_1_1, "1.0.0": "first release"}
     progress = "episodes"
     summary = (f"The goal set: one episode per goal, {PANORAMA_VIEWS} RGBD views at the goal "
                f"location (view 0 at a random heading, then +{360 // PANORAMA_VIEWS} deg each). "

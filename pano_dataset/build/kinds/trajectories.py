@@ -34,7 +34,14 @@ from ..config import BuildConfig, check_count
 from ..jobs import open_raw_log, render, write_shard
 from ..shards import PLANS, Shard, share
 from ..world import STREAM_STARTS, seeded, world
-from .base import DatasetKind, KindEstimate, register_kind, rejection_text
+from .base import (
+    NATIVE_DEPTH,
+    PANO_1_1,
+    DatasetKind,
+    KindEstimate,
+    register_kind,
+    rejection_text,
+)
 
 GOALS_PER_SHARD = 1  # a shard is one goal's trajectories (~10: ~1,200 frames at 64²)
 PROBE_GOALS = 8  # goals whose first trajectories the estimate plans (frames per trajectory)
@@ -147,7 +154,8 @@ def plan_goal(config: BuildConfig, g: int, staging: Path | None = None,
 @register_kind
 class Trajectories(DatasetKind):
     name = "trajectories"
-    version = "1.1.0"
+    version = "2.0.0"
+    changelog = {"2.0.0": NATIVE_DEPTH, "1.1.0": PANO_1_1, "1.0.0": "first release"}
     needs = ("panoramas",)
     progress = "episodes"
     summary = ("Expert trajectories to the goals of the goal set: one episode per trajectory, "

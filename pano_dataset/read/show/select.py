@@ -24,11 +24,12 @@ from ...format.features import (
     DEPTH,
     GOAL_INDEX,
     GOAL_POSE,
-    LABEL,
     PAIR_KIND,
+    REWARD,
     RGB,
     STATE,
     VIEW_INDEX,
+    decode_depth,
 )
 from ...format.manifest import EPISODES, read_manifest
 from ...sim.simulator import PANORAMA_VIEWS
@@ -165,11 +166,8 @@ def _rgb(t: pa.Table) -> np.ndarray:
                      .to_pylist()])
 
 
-def _depth(t: pa.Table, shape: tuple[int, int]) -> np.ndarray:
-    d = t[DEPTH].combine_chunks()
-    if isinstance(d.type, pa.ExtensionType):
-        d = d.storage
-    return np.asarray(d.flatten().flatten().flatten()).astype(np.uint16).reshape(len(t), *shape)
+def _depth(t: pa.Table) -> np.ndarray:
+    return np.stack([decode_depth(b) for b in t[DEPTH].combine_chunks().field("bytes").to_pylist()])
 
 
 def navmap(root: Path) -> NavPicture:
@@ -254,13 +252,13 @@ def pairs(root: Path, panoramas_root: Path | None, per_kind: int = 4) -> list[Pa
     wanted = [(index["episode_index"][k].as_py(), index["frame_index"][k].as_py())
               for k in picks]
     t = _frames(root, [RGB, STATE, GOAL_POSE, GOAL_INDEX,
-                       LABEL, PAIR_KIND, "episode_index", "frame_index"],
+                       REWARD, PAIR_KIND, "episode_index", "frame_index"],
                 _in_episodes(sorted({e for e, _ in wanted})))
     where = {key: k for k, key in enumerate(zip(t["episode_index"].to_pylist(),
                                                 t["frame_index"].to_pylist(), strict=True))}
     t = t.take([where[key] for key in wanted])
     state, goal_pose = _vectors(t, STATE), _vectors(t, GOAL_POSE)
-    goal, label, kind = _ints(t, GOAL_INDEX), _ints(t, LABEL), _ints(t, PAIR_KIND)
+    goal, label, kind = _ints(t, GOAL_INDEX), _ints(t, REWARD), _ints(t, PAIR_KIND)
     goal_view = [nearest_view(s[2], g[2]) for s, g in zip(state, goal_pose, strict=True)]
     goal_images: dict[tuple[int, int], np.ndarray] = {}
     if panoramas_root is not None:
@@ -285,7 +283,7 @@ def views(root: Path, n: int = 12) -> Views:
     t = t.take(np.argsort(_ints(t, "frame_index"), kind="stable"))
     images = _rgb(t)
     return Views(_ints(t, "episode_index"), _ints(t, "frame_index"),
-                 _vectors(t, STATE), images, _depth(t, images.shape[1:3]))
+                 _vectors(t, STATE), images, _depth(t))
 
 
 def rejections(roots: dict[str, Path]) -> dict[str, dict[str, int]]:
