@@ -164,7 +164,7 @@ def default_workers() -> int:
 
 
 def lerobot_home() -> Path:
-    """LeRobot's dataset home, without importing lerobot (same rule as lerobot 0.4.4)."""
+    """LeRobot's dataset home, without importing lerobot (the rule of lerobot 0.6 and 0.4)."""
     home = os.environ.get("HF_LEROBOT_HOME")
     if home:
         return Path(home).expanduser()

@@ -1,15 +1,15 @@
 """The one way pano writes a LeRobot v3.0 dataset: data files straight from arrow, metadata
 through lerobot's own code.
 
-lerobot 0.4.4's ``add_frame``/``save_episode`` path costs about twice a 128² render per frame
-(a temporary PNG file per image at compression 6, a Hugging Face ``datasets`` round trip and
-fingerprint per episode, ``embed_images`` one row at a time, stats over float64 copies of
-every sampled pixel), and it writes from one process. Here each shard's worker writes its own
+lerobot's ``add_frame``/``save_episode`` path (measured on 0.4.4) costs about twice a 128²
+render per frame (a temporary image file per frame, a Hugging Face ``datasets`` round trip and
+fingerprint per episode, ``embed_images`` one row at a time, stats over float copies of every
+sampled pixel), and it writes from one process. Here each shard's worker writes its own
 ``data/chunk-CCC/file-FFF.parquet`` in lerobot's exact arrow schema
 (``get_hf_features_from_features``), one row group per episode as lerobot does (zstd, not
-snappy), PNG bytes encoded once (and shared with the raw log), and lerobot's per-episode stats
-(image and depth stats from value counts: the same numbers). The main process then writes
-``meta/`` with ``LeRobotDatasetMetadata`` (info, tasks, the episodes table, and the stats
+snappy), PNG bytes encoded once (RGB shared with the raw log; depth maps as 16-bit PNG), and
+lerobot 0.6's per-episode stats (image and depth-map stats from value counts, summed
+exactly). The main process then writes ``meta/`` with ``LeRobotDatasetMetadata`` (info, tasks, the episodes table, and the stats
 aggregated by ``aggregate_stats`` episode by episode, as ``save_episode`` does).
 ``tests/test_writer.py`` checks that the stock ``LeRobotDataset`` loads these files exactly as
 it loads files from lerobot's own writer. See docs/dataset-format.md.
