@@ -9,8 +9,9 @@ sampled pixel), and it writes from one process. Here each shard's worker writes 
 (``get_hf_features_from_features``), one row group per episode as lerobot does (zstd, not
 snappy), PNG bytes encoded once (RGB shared with the raw log; depth maps as 16-bit PNG), and
 lerobot 0.6's per-episode stats (image and depth-map stats from value counts, summed
-exactly). The main process then writes ``meta/`` with ``LeRobotDatasetMetadata`` (info, tasks, the episodes table, and the stats
-aggregated by ``aggregate_stats`` episode by episode, as ``save_episode`` does).
+exactly). The main process then writes ``meta/`` with ``LeRobotDatasetMetadata`` (info,
+tasks, the episodes table, and the stats aggregated by ``aggregate_stats`` episode by episode,
+as ``save_episode`` does).
 ``tests/test_writer.py`` checks that the stock ``LeRobotDataset`` loads these files exactly as
 it loads files from lerobot's own writer. See docs/dataset-format.md.
 """
