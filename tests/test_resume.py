@@ -15,7 +15,9 @@ from pano_dataset.build.kinds import KINDS
 from pano_dataset.build.staging import locked
 from pano_dataset.cli import main
 
-ARGS = ["build", "--env", "house2", "--preset", "tiny", "--episodes", "40"]
+# 8 trajectories shards: when the first is finished, several are still to come, so the
+# interruption lands mid-build even when the test's polling runs late on a loaded machine
+ARGS = ["build", "--env", "house2", "--preset", "tiny", "--goals", "8", "--episodes", "80"]
 
 
 def content(root: Path) -> str:
@@ -66,8 +68,11 @@ def test_an_interrupted_build_resumes_and_equals_an_uninterrupted_one(tmp_path, 
     else:
         proc.send_signal(signal.SIGINT if how == "ctrl-c" else signal.SIGKILL)
     _, err = proc.communicate(timeout=60)
-    expected = {"kill a worker": 2, "ctrl-c": 130, "kill the build": -signal.SIGKILL}[how]
-    assert proc.returncode == expected, err
+    # Ctrl-C: exit 130, or (rarely, when the interrupt lands while the interpreter is already
+    # on its way out) killed by SIGINT itself; a shell reports both as 130
+    expected = {"kill a worker": {2}, "ctrl-c": {130, -signal.SIGINT},
+                "kill the build": {-signal.SIGKILL}}[how]
+    assert proc.returncode in expected, err
     assert "Traceback" not in err
     if how == "kill a worker":
         assert "worker process died" in err and "run the same command again" in err

@@ -14,8 +14,11 @@ from __future__ import annotations
 
 import collections
 import concurrent.futures
+import contextlib
 import json
 import math
+import signal
+import threading
 import time
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, field
@@ -223,7 +226,30 @@ class _Build:
                          sum(d["seconds"] for d in self.done.values()))
 
 
-def _run(config: BuildConfig, plans: list[KindPlan], ex: Executor, log) -> list[KindResult]:
+@contextlib.contextmanager
+def _interrupts():
+    """Ctrl-C (SIGINT) during a build raises ``KeyboardInterrupt`` as usual and is also
+    remembered (the yielded event): should a library's code swallow the exception (it can land
+    anywhere, e.g. inside lerobot's metadata writing), the run loop raises it again at its
+    next step, so an interrupted build never goes on to finish."""
+    interrupted = threading.Event()
+    if threading.current_thread() is not threading.main_thread():
+        yield interrupted
+        return
+
+    def handler(signum, frame):
+        interrupted.set()
+        raise KeyboardInterrupt
+
+    previous = signal.signal(signal.SIGINT, handler)
+    try:
+        yield interrupted
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
+def _run(config: BuildConfig, plans: list[KindPlan], ex: Executor, log,
+         interrupted: threading.Event) -> list[KindResult]:
     """Run every unfinished shard, each kind keeping a window of shards in flight (topped up
     as they finish, so the kinds share the workers from the start), and write each kind as
     soon as its shards are in and the kinds it refers to are written."""
@@ -233,6 +259,8 @@ def _run(config: BuildConfig, plans: list[KindPlan], ex: Executor, log) -> list[
     builds = {p.kind.name: _Build(config, p, ex, window, log)
               for p in plans if p.action != "up to date"}
     while len(results) < len(plans):
+        if interrupted.is_set():
+            raise KeyboardInterrupt
         for b in builds.values():
             b.collect()
             b.top_up()
@@ -271,11 +299,12 @@ def build(config: BuildConfig, dry_run: bool = False, log=print) -> list[KindRes
             log_estimate(config, estimate(config, ex, [p.kind for p in plans]), log)
         return []
     # every root the build reads or writes: trajectories and pairs refer to their panoramas
-    with locked([p.root for p in plans]), LocalExecutor(config.workers) as ex:
+    with locked([p.root for p in plans]), LocalExecutor(config.workers) as ex, \
+            _interrupts() as interrupted:
         est = estimate(config, ex, [p.kind for p in todo])
         log_estimate(config, est, log)
         check_disk(todo[0].root, sum(est.bytes.values()))
-        return _run(config, plans, ex, log)
+        return _run(config, plans, ex, log, interrupted)
 
 
 def summary_lines(config: BuildConfig, results: list[KindResult], seconds: float
