@@ -130,7 +130,7 @@ def show_env(scene: SceneLike, out: Path, robot: RobotConfig | None = None, reso
     fig.tight_layout()
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out)
+    fig.savefig(out, bbox_inches="tight")  # the legend below the map included
     plt.close(fig)
     return out
 
