@@ -7,7 +7,7 @@ from __future__ import annotations
 
 from ..errors import PanoError
 from ..expert.feasibility import DrySample, RoomReport
-from ..sim.navmap import MIN_ROOM, NavMap
+from ..sim.navmap import NavMap
 from .config import BuildConfig
 from .kinds import kinds_for
 from .world import STREAM_ROOM, goal_set, scene_and_map, seeded
@@ -16,11 +16,9 @@ ADVICE = "try a finer map resolution, or --robot FILE with a smaller base_diamet
 
 
 def shortfalls(config: BuildConfig, navmap: NavMap) -> dict[str, str]:
-    """Why the map cannot host each kind of the build (kinds it can host are left out)."""
+    """Why the map cannot host each kind of the build (kinds it can host are left out), on a
+    map with room for the robot at all (``NavMap.require_room``)."""
     kinds = kinds_for(config)
-    if navmap.free_area < MIN_ROOM:
-        return {k.name: f"the robot fits in only {navmap.free_area:.2f} m² (at least "
-                        f"{MIN_ROOM} m² needed)" for k in kinds}
     goals = [g.pose for g in goal_set(config, navmap)]
     sample = DrySample.draw(navmap, goals, seeded(config, STREAM_ROOM))
     return {k.name: why for k in kinds if (why := k.room(config, navmap, sample))}
@@ -29,6 +27,7 @@ def shortfalls(config: BuildConfig, navmap: NavMap) -> dict[str, str]:
 def check_room(config: BuildConfig, navmap: NavMap, where: str) -> None:
     """Refuse (``PanoError``, one line) a map that cannot host every kind of the build: the
     areas, what falls short, and what to try. ``where``: the env or file."""
+    navmap.require_room(where, config.robot)
     problems = shortfalls(config, navmap)
     if not problems:
         return

@@ -79,12 +79,17 @@ def depth_bytes(depth_mm: np.ndarray) -> bytes:
     """A uint16 depth frame ((H, W) or (H, W, 1) mm) as the 16-bit grey PNG stored: lossless,
     5x smaller than lerobot's own uncompressed TIFF and as fast to decode, and read back by
     lerobot (PIL mode ``I;16``) as exact millimetres (docs/dataset-format.md)."""
+    return _png(np.asarray(depth_mm.reshape(depth_mm.shape[:2]), np.uint16))
+
+
+def _png(array: np.ndarray) -> bytes:
+    """A lossless PNG of an 8-bit colour or 16-bit grey image at ``PNG_LEVEL``."""
     import cv2
 
-    plane = np.ascontiguousarray(depth_mm.reshape(depth_mm.shape[:2]), np.uint16)
-    ok, buf = cv2.imencode(".png", plane, [cv2.IMWRITE_PNG_COMPRESSION, PNG_LEVEL])
+    ok, buf = cv2.imencode(".png", np.ascontiguousarray(array),
+                           [cv2.IMWRITE_PNG_COMPRESSION, PNG_LEVEL])
     if not ok:
-        raise ValueError("depth encoding failed")
+        raise ValueError("PNG encoding failed")
     return buf.tobytes()
 
 
@@ -100,13 +105,7 @@ def view_features(resolution: int) -> dict:
 
 def png_bytes(rgb: np.ndarray) -> bytes:
     """The lossless PNG an RGB frame is stored as, in the dataset and in the raw log alike."""
-    import cv2
-
-    ok, buf = cv2.imencode(".png", np.ascontiguousarray(rgb[..., ::-1]),
-                           [cv2.IMWRITE_PNG_COMPRESSION, PNG_LEVEL])
-    if not ok:
-        raise ValueError("PNG encoding failed")
-    return buf.tobytes()
+    return _png(rgb[..., ::-1])  # cv2 writes BGR
 
 
 def decode_depth(data: bytes) -> np.ndarray:

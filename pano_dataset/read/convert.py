@@ -13,6 +13,7 @@ import struct
 from dataclasses import dataclass
 from pathlib import Path
 
+from ..build.kinds import get_kind
 from ..build.kinds.trajectories import Trajectories, trajectory_frame
 from ..build.staging import locked, staging_dir
 from ..errors import PanoError
@@ -149,8 +150,9 @@ def _convert(raw_dir: Path, paths: list[Path], episodes: list[Episode], first: E
                    for f in e.frames]
 
     try:
-        frames = write_dataset(staging, repo_id, Trajectories().features(shape[0]), frames_of(),
-                      sum(e.split == "train" for e in episodes))
+        features = get_kind(Trajectories.name).features(shape[0])
+        frames = write_dataset(staging, repo_id, features, frames_of(),
+                               sum(e.split == "train" for e in episodes))
     except BaseException:
         shutil.rmtree(staging, ignore_errors=True)  # nothing half-written is left behind
         raise

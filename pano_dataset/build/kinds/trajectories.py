@@ -32,7 +32,7 @@ from ...sim.actions import ACTION_NAMES, Action
 from ...sim.pose import Pose2D
 from ..config import BuildConfig, check_count
 from ..jobs import open_raw_log, render, write_shard
-from ..shards import PLANS, Shard, share
+from ..shards import PLANS, Shard, chunks, share
 from ..world import STREAM_STARTS, seeded, world
 from .base import (
     NATIVE_DEPTH,
@@ -184,8 +184,7 @@ class Trajectories(DatasetKind):
         goals, so goals are planned in order, ``window`` shards ahead of the one yielded (the
         main process then holds a bounded number of plans whatever the counts)."""
         per_goal = episodes_per_goal(config)
-        ranges = [range(g, min(g + GOALS_PER_SHARD, config.goals))
-                  for g in range(0, config.goals, GOALS_PER_SHARD)]
+        ranges = chunks(config.goals, GOALS_PER_SHARD)
         planning: dict[int, list] = {}
         episode = index = 0
         for n, goals in enumerate(ranges):
