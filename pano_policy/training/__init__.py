@@ -1,0 +1,1 @@
+"""Reporting what training gives: metrics, tables and figures of a trained network."""
