@@ -6,10 +6,11 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from lerobot.configs.rewards import RewardModelConfig
-from lerobot.configs.types import NormalizationMode
+from lerobot.configs.types import FeatureType, NormalizationMode, PolicyFeature
 from lerobot.optim.optimizers import AdamConfig
 
 from pano_policy.policies.encoder import EncoderConfig
+from pano_policy.policies.frames import DEPTH, RGB
 
 GOAL_VIEWS = 8
 
@@ -35,6 +36,18 @@ class PanoGoalCheckerConfig(RewardModelConfig):
     """Adam's step size (the paper's 0.001)."""
     autoencoder_sha256: str | None = None
     """Hash of the autoencoder folder the encoder and the training embeddings came from."""
+    autoencoder_path: str | None = None
+    """A trained ``pano_autoencoder`` folder (``config.json`` + ``model.safetensors``) whose
+    ``encoder.*`` weights the checker's frozen encoder starts from (``lerobot-train
+    --reward_model.autoencoder_path=DIR``); its hash goes to ``autoencoder_sha256``. Loaded
+    when the model is made and no hash is recorded yet: a saved checker already holds its
+    encoder, so reloading it never reads this folder. None: the encoder keeps its initial
+    weights."""
+    dataset_root: str | None = None
+    """The training dataset's root, recorded by the checker from the ``dataset_meta`` it is
+    made with (``lerobot-train`` makes it before the processors, and lerobot 0.6 hands a reward
+    model's processor factory no dataset: the goal views are read through this, see
+    ``goal_views``); not needed at run time."""
     normalization_mapping: dict[str, NormalizationMode] = field(
         default_factory=lambda: {"VISUAL": NormalizationMode.IDENTITY,
                                  "STATE": NormalizationMode.IDENTITY,
@@ -46,9 +59,18 @@ class PanoGoalCheckerConfig(RewardModelConfig):
     def __post_init__(self) -> None:
         super().__post_init__()
         self.encoder.check()
+        if not self.input_features:  # lerobot's make_reward_model does not fill them
+            self.input_features = self.default_input_features()
         if self.encoder.embedding_dim % 4:
             raise ValueError(f"pano_goal_checker: the embedding ({self.encoder.embedding_dim}) "
                              "must be divisible by 4 for the goal branch")
+
+    def default_input_features(self) -> dict[str, PolicyFeature]:
+        """The current view's RGB camera and depth map at the encoder's resolution: what the
+        goal pairs hold and the checker reads (the goal views are added by ``goal_views``)."""
+        side = self.encoder.resolution
+        return {RGB: PolicyFeature(FeatureType.VISUAL, (3, side, side)),
+                DEPTH: PolicyFeature(FeatureType.VISUAL, (1, side, side))}
 
     def get_optimizer_preset(self) -> AdamConfig:
         return AdamConfig(lr=self.learning_rate, weight_decay=0.0)

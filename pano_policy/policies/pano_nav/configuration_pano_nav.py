@@ -63,6 +63,16 @@ class PanoNavConfig(PreTrainedConfig):
     """Adam's step size (the paper's 0.001)."""
     autoencoder_sha256: str | None = None
     """Hash of the autoencoder folder the encoder and the training embeddings came from."""
+    autoencoder_path: str | None = None
+    """A trained ``pano_autoencoder`` folder (``config.json`` + ``model.safetensors``) whose
+    ``encoder.*`` weights the policy's frozen encoder starts from (``lerobot-train
+    --policy.autoencoder_path=DIR``); its hash goes to ``autoencoder_sha256``. Loaded when the
+    model is made and no hash is recorded yet: a saved policy already holds its encoder, so
+    reloading it never reads this folder. None: the encoder keeps its initial weights."""
+    dataset_root: str | None = None
+    """The training dataset's root, recorded by the policy from the ``dataset_meta`` it is made
+    with (``lerobot-train`` makes it before the processors, which read the goal views through
+    it: ``goal_views``); not needed at run time."""
     normalization_mapping: dict[str, NormalizationMode] = field(
         default_factory=lambda: {"VISUAL": NormalizationMode.IDENTITY,
                                  "STATE": NormalizationMode.IDENTITY,

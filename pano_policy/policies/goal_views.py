@@ -1,0 +1,234 @@
+"""The goal panorama of every training frame, joined in by a processor step for ``lerobot-train``.
+
+A ``lerobot-train`` batch holds only what the dataset's own rows give the processors:
+``observation.*``, ``action``, ``next.reward``, ``*_is_pad``, ``index``, ``episode_index`` and
+``task*`` (``goal.index`` is dropped by ``batch_to_transition``), while the navigation policy
+and the goal checker also need the 8 views of the frame's goal, which live in another root.
+``GoalViewsStep`` (registered as ``pano_goal_views``) adds them as ``GOAL_RGB`` and
+``GOAL_DEPTH``:
+
+- ``episode_index`` -> the episode's goal: a table read from the dataset's own parquet
+  ``goal.index`` column (one value per episode), the step's state, saved as safetensors beside
+  the weights with the rest of the pre-processor;
+- goal -> the 8 frames of that goal's episode (views 0..7) in the sibling ``<env>-panoramas``
+  root: the root the dataset's ``pano/manifest.json`` names, beside the dataset root (or its
+  release there: ``pano_dataset.format.release.referenced_root``), whose content hash must be
+  the one the manifest records.
+
+The goal images are read **lazily**, on the first batch that needs them, from the panoramas
+root (only its path is saved), decoded once and held in memory as uint8 RGB and uint16
+millimetres (5 bytes a pixel: 8 × 140 goals at 64² is 23 MB). They are added in the values the
+loader gives the dataset's own frames: RGB float32 (B, 8, 3, H, W) in [0, 1], depth float32
+(B, 8, 1, H, W) in ``depth_unit`` (the encoder's ``depth_unit``, which is
+``--dataset.depth_output_unit``: metres by default), so ``frames.rgbd`` scales both alike.
+
+An observation that already holds goal views (run time: the navigator hands the goal's
+pictures in) goes through untouched, so a saved pre-processor works at run time without the
+datasets.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+from lerobot.configs.types import FeatureType, PipelineFeatureType, PolicyFeature
+from lerobot.processor import ObservationProcessorStep, ProcessorStepRegistry, TransitionKey
+
+from pano_dataset.format.features import DEPTH, GOAL_INDEX, RGB, VIEW_INDEX, decode_depth
+from pano_policy.policies.frames import DEPTH_UNITS, GOAL_DEPTH, GOAL_RGB, MM_PER_M
+
+GOAL_VIEWS_STEP = "pano_goal_views"
+VIEWS = 8  # views of a goal panorama (pano_dataset.sim.simulator.PANORAMA_VIEWS)
+EPISODE_INDEX = "episode_index"
+
+__all__ = ["GOAL_VIEWS_STEP", "GoalViewsStep", "goal_table", "panoramas_root"]
+
+
+def _data_files(root: Path) -> list[Path]:
+    files = sorted((Path(root) / "data").rglob("*.parquet"))
+    if not files:
+        raise FileNotFoundError(f"{root}: no data files (data/**/*.parquet)")
+    return files
+
+
+def _ints(column) -> np.ndarray:
+    """An int64 column as numpy; a shape-(1,) feature stored as a list flattened."""
+    import pyarrow as pa
+    import pyarrow.compute as pc
+
+    if pa.types.is_list(column.type) or pa.types.is_fixed_size_list(column.type):
+        column = pc.list_flatten(column)
+    return column.to_numpy().astype(np.int64)
+
+
+def goal_table(root: str | Path) -> torch.Tensor:
+    """(episodes,) int64: the goal index of each episode of a dataset with ``goal.index``
+    (trajectories, goal pairs), read from its own parquet files; -1 where an episode has no
+    frame. One goal per episode, else ``ValueError``."""
+    import pyarrow.parquet as pq
+
+    episodes, goals = [], []
+    for path in _data_files(root):
+        if GOAL_INDEX not in pq.read_schema(path).names:
+            raise ValueError(f"{root}: the data has no {GOAL_INDEX!r} column (the goal views "
+                             "come from trajectories or goal pairs)")
+        t = pq.read_table(path, columns=[EPISODE_INDEX, GOAL_INDEX])
+        episodes.append(_ints(t.column(EPISODE_INDEX)))
+        goals.append(_ints(t.column(GOAL_INDEX)))
+    episode, goal = np.concatenate(episodes), np.concatenate(goals)
+    table = np.full(int(episode.max()) + 1, -1, np.int64)
+    table[episode] = goal
+    if (table[episode] != goal).any():
+        raise ValueError(f"{root}: an episode has frames of more than one {GOAL_INDEX}")
+    return torch.from_numpy(table)
+
+
+def panoramas_root(root: str | Path) -> Path:
+    """The panoramas root a dataset's manifest refers to, beside it; ``ValueError`` when the
+    manifest names none or the root found is not the one it was built against."""
+    from pano_dataset.format.release import referenced_root
+
+    root = Path(root)
+    manifest = json.loads((root / "pano" / "manifest.json").read_text())
+    ref = manifest.get("panoramas")
+    if ref is None:
+        raise ValueError(f"{root}: its manifest refers to no panoramas root")
+    found = referenced_root(root.parent, ref)
+    have = found / "pano" / "manifest.json"
+    if not have.exists():
+        raise FileNotFoundError(f"{root}: its goal panoramas {ref['repo_id']} are not beside it "
+                                f"(looked for {found})")
+    sha = json.loads(have.read_text()).get("content_sha256")
+    if ref.get("content_sha256") not in (None, sha):
+        raise ValueError(f"{found}: content sha256 {str(sha)[:12]}, but {root.name} was built "
+                         f"against {ref['content_sha256'][:12]}: not its goal panoramas")
+    return found
+
+
+def _decode_rgb(data: bytes) -> np.ndarray:
+    import cv2
+
+    bgr = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR)
+    if bgr is None:
+        raise ValueError("not a PNG image")
+    return bgr[..., ::-1]
+
+
+def load_panoramas(root: str | Path) -> tuple[torch.Tensor, torch.Tensor]:
+    """Every goal's 8 views of a panoramas root, decoded: uint8 RGB (goals, 8, 3, H, W) and
+    uint16 depth in mm (goals, 8, 1, H, W), goal g = episode g, views in ``view.index``
+    order."""
+    import pyarrow.parquet as pq
+
+    rgb: dict[tuple[int, int], np.ndarray] = {}
+    depth: dict[tuple[int, int], np.ndarray] = {}
+    for path in _data_files(root):
+        t = pq.read_table(path, columns=[EPISODE_INDEX, VIEW_INDEX, RGB, DEPTH])
+        keys = zip(_ints(t.column(EPISODE_INDEX)).tolist(), _ints(t.column(VIEW_INDEX)).tolist(),
+                   strict=True)
+        for key, colour, dist in zip(keys, t.column(RGB).to_pylist(),
+                                     t.column(DEPTH).to_pylist(), strict=True):
+            rgb[key] = _decode_rgb(colour["bytes"]).transpose(2, 0, 1)
+            depth[key] = decode_depth(dist["bytes"])[None]
+    goals = max(g for g, _ in rgb) + 1
+    missing = [(g, v) for g in range(goals) for v in range(VIEWS) if (g, v) not in rgb]
+    if missing:
+        raise ValueError(f"{root}: goal {missing[0][0]} lacks view {missing[0][1]}")
+    order = [(g, v) for g in range(goals) for v in range(VIEWS)]
+    shape = (goals, VIEWS)
+    colours = np.stack([rgb[k] for k in order]).reshape(*shape, *rgb[order[0]].shape)
+    dists = np.stack([depth[k] for k in order]).reshape(*shape, *depth[order[0]].shape)
+    return torch.from_numpy(np.ascontiguousarray(colours)), torch.from_numpy(dists)
+
+
+@ProcessorStepRegistry.register(GOAL_VIEWS_STEP)
+@dataclass
+class GoalViewsStep(ObservationProcessorStep):
+    """Adds ``GOAL_RGB`` / ``GOAL_DEPTH`` (the 8 views of each frame's goal) to an observation
+    from the batch's ``episode_index``; an observation that has them passes untouched."""
+
+    panoramas_root: str | None = None
+    """The ``<env>-panoramas`` root the goal views are read from, on first use."""
+    depth_unit: str = "m"
+    """Unit of the float depth added: the encoder's ``depth_unit`` (the loader's
+    ``--dataset.depth_output_unit``)."""
+    goal_index: torch.Tensor | None = field(default=None, repr=False)
+    """The state: (episodes,) goal of each episode of the training dataset, -1 for none."""
+    _rgb: torch.Tensor | None = field(default=None, init=False, repr=False)
+    _depth: torch.Tensor | None = field(default=None, init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        if self.depth_unit not in DEPTH_UNITS:
+            raise ValueError(f"{GOAL_VIEWS_STEP}: depth_unit must be one of {DEPTH_UNITS}, "
+                             f"got {self.depth_unit!r}")
+
+    @classmethod
+    def from_dataset(cls, root: str | Path | None, depth_unit: str = "m") -> GoalViewsStep:
+        """The step of a trajectories or goal-pairs root: its goal table and the panoramas
+        root beside it. Without a root (no dataset at hand), a step that only passes goal
+        views through."""
+        if root is None:
+            return cls(depth_unit=depth_unit)
+        return cls(panoramas_root=str(panoramas_root(root)), depth_unit=depth_unit,
+                   goal_index=goal_table(root))
+
+    def get_config(self) -> dict:
+        return {"panoramas_root": self.panoramas_root, "depth_unit": self.depth_unit}
+
+    def state_dict(self) -> dict[str, torch.Tensor]:
+        return {} if self.goal_index is None else {"goal_index": self.goal_index}
+
+    def load_state_dict(self, state: dict[str, torch.Tensor]) -> None:
+        self.goal_index = state["goal_index"].to(torch.int64) if "goal_index" in state else None
+
+    def views(self) -> tuple[torch.Tensor, torch.Tensor]:
+        """The decoded goal views (uint8 RGB, uint16 mm), read on the first call."""
+        if self._rgb is None:
+            if self.panoramas_root is None:
+                raise ValueError(f"{GOAL_VIEWS_STEP}: the observation has no goal views "
+                                 f"({GOAL_RGB}) and this step knows no panoramas root to "
+                                 "read them from")
+            self._rgb, self._depth = load_panoramas(self.panoramas_root)
+        return self._rgb, self._depth
+
+    def goals(self, episode_index) -> torch.Tensor:
+        """The goal index of each of the batch's episodes."""
+        if self.goal_index is None:
+            raise ValueError(f"{GOAL_VIEWS_STEP}: no goal table (built without a dataset)")
+        episodes = torch.as_tensor(episode_index, dtype=torch.int64).reshape(-1).cpu()
+        if (episodes < 0).any() or (episodes >= len(self.goal_index)).any():
+            raise ValueError(f"{GOAL_VIEWS_STEP}: episode index out of the goal table's "
+                             f"{len(self.goal_index)} episodes")
+        goals = self.goal_index[episodes]
+        if (goals < 0).any():
+            raise ValueError(f"{GOAL_VIEWS_STEP}: an episode of the batch has no goal")
+        return goals
+
+    def observation(self, observation: dict) -> dict:
+        if GOAL_RGB in observation and GOAL_DEPTH in observation:
+            return observation
+        extra = self.transition.get(TransitionKey.COMPLEMENTARY_DATA) or {}
+        if EPISODE_INDEX not in extra:
+            raise ValueError(f"{GOAL_VIEWS_STEP}: the observation has no goal views "
+                             f"({GOAL_RGB}) and the batch no {EPISODE_INDEX} to look them up")
+        goals = self.goals(extra[EPISODE_INDEX])
+        rgb, depth = self.views()
+        depth_goal = depth[goals].to(torch.float32)
+        observation[GOAL_RGB] = rgb[goals].to(torch.float32) / 255.0
+        observation[GOAL_DEPTH] = depth_goal / MM_PER_M if self.depth_unit == "m" else depth_goal
+        return observation
+
+    def transform_features(
+        self, features: dict[PipelineFeatureType, dict[str, PolicyFeature]]
+    ) -> dict[PipelineFeatureType, dict[str, PolicyFeature]]:
+        """Adds the goal views beside the camera they are pictures of (same size)."""
+        obs = features.get(PipelineFeatureType.OBSERVATION, {})
+        if RGB in obs and GOAL_RGB not in obs:
+            side = tuple(obs[RGB].shape[-2:])
+            obs[GOAL_RGB] = PolicyFeature(FeatureType.VISUAL, (VIEWS, 3, *side))
+            obs[GOAL_DEPTH] = PolicyFeature(FeatureType.VISUAL, (VIEWS, 1, *side))
+        return features
