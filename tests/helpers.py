@@ -21,10 +21,11 @@ def manifest(root):
     return json.loads((root / "pano" / "manifest.json").read_text())
 
 
-def one_line_error(capsys, args, *needles):
-    """``pano-dataset ARGS`` exits 2 with one line on stderr, no traceback, holding every
-    needle."""
-    from pano_dataset.cli import main
+def one_line_error(capsys, args, *needles, main=None):
+    """``pano-dataset ARGS`` (or the CLI ``main`` given) exits 2 with one line on stderr, no
+    traceback, holding every needle."""
+    if main is None:
+        from pano_dataset.cli import main
 
     assert main(args) == 2
     err = [ln for ln in capsys.readouterr().err.splitlines() if ln.strip()]

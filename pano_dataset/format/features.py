@@ -108,6 +108,16 @@ def png_bytes(rgb: np.ndarray) -> bytes:
     return _png(rgb[..., ::-1])  # cv2 writes BGR
 
 
+def decode_rgb(data: bytes) -> np.ndarray:
+    """A stored RGB frame's PNG bytes back to its uint8 (H, W, 3)."""
+    import cv2
+
+    bgr = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR)
+    if bgr is None:
+        raise ValueError("not a PNG image")
+    return np.ascontiguousarray(bgr[..., ::-1])
+
+
 def decode_depth(data: bytes) -> np.ndarray:
     """A stored depth map's bytes back to its uint16 (H, W) millimetres."""
     import cv2

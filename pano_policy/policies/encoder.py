@@ -38,7 +38,7 @@ class EncoderConfig:
     """Conv kernel (stride 2, padding (k-2)/2: an exact halving)."""
     depth_max: float = 10.0
     """Metres that map to 1.0: the robot's depth range (``RobotConfig.depth_max``)."""
-    depth_unit: str = "m"
+    depth_unit: str = "mm"
     """Unit of float depth inputs (``lerobot-train``'s ``--dataset.depth_output_unit``);
     integer depth is always millimetres."""
 

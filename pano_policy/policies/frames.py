@@ -61,7 +61,7 @@ def _depth_m(depth, unit: str, frame_ndim: int) -> torch.Tensor:
     return t / MM_PER_M if unit == "mm" else t
 
 
-def rgbd(rgb, depth, depth_unit: str = "m", depth_max: float = 10.0) -> torch.Tensor:
+def rgbd(rgb, depth, depth_unit: str = "mm", depth_max: float = 10.0) -> torch.Tensor:
     """(..., 4, H, W) float32 in [0, 1]: RGB over 255 (or as given when float), depth in metres
     over ``depth_max``. Integer depth is millimetres; float depth is in ``depth_unit``."""
     if depth_unit not in DEPTH_UNITS:

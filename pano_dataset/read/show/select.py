@@ -30,6 +30,7 @@ from ...format.features import (
     STATE,
     VIEW_INDEX,
     decode_depth,
+    decode_rgb,
 )
 from ...format.manifest import EPISODES, read_manifest
 from ...sim.simulator import PANORAMA_VIEWS
@@ -159,11 +160,7 @@ def _ints(t: pa.Table, name: str) -> np.ndarray:
 
 
 def _rgb(t: pa.Table) -> np.ndarray:
-    import cv2
-
-    return np.stack([cv2.imdecode(np.frombuffer(b, np.uint8), cv2.IMREAD_COLOR)[..., ::-1]
-                     for b in t[RGB].combine_chunks().field("bytes")
-                     .to_pylist()])
+    return np.stack([decode_rgb(b) for b in t[RGB].combine_chunks().field("bytes").to_pylist()])
 
 
 def _depth(t: pa.Table) -> np.ndarray:

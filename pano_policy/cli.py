@@ -1,0 +1,82 @@
+"""``pano-policy``: train the paper's three networks on the datasets ``pano-dataset`` built.
+
+User mistakes raise ``PanoError``: one line, exit code 2, before any work starts.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+from pathlib import Path
+
+from pano_dataset.errors import PanoError
+
+MODELS = ["autoencoder", "nav", "goal_checker", "all"]
+
+
+def cmd_train(args: argparse.Namespace) -> int:
+    from pano_dataset.build.config import lerobot_home
+    from pano_policy.training.run import Request, models_home, train
+
+    request = Request(
+        model=args.model, env=args.env, data=Path(args.data or lerobot_home() / "pano"),
+        out=Path(args.out or models_home()), preset=args.preset, variant=args.variant,
+        split=args.split, epochs=args.epochs, batch_size=args.batch_size,
+        learning_rate=args.lr, seed=args.seed, device=args.device,
+        progress=not args.no_progress,
+        autoencoder=Path(args.autoencoder) if args.autoencoder else None)
+    train(request)
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="pano-policy", description=__doc__.splitlines()[0])
+    parser.add_argument("--debug", action="store_true",
+                        help="show tracebacks for user errors too (also PANO_DEBUG=1)")
+    sub = parser.add_subparsers(dest="command", required=True)
+    t = sub.add_parser("train", help="train a model (or all three) on an environment's datasets")
+    t.add_argument("--model", required=True, choices=MODELS,
+                   help="which network; 'all' trains the autoencoder, the policy and the goal "
+                        "checker in that order")
+    t.add_argument("--env", required=True, help="the environment the datasets were built for")
+    t.add_argument("--data", help="folder holding the <env>-<kind> dataset roots (default: "
+                                  "$HF_LEROBOT_HOME/pano, where pano-dataset build writes)")
+    t.add_argument("--out", help="models root (default: $PANO_MODELS_HOME, else "
+                                 "~/.cache/pano/models); a model goes to <out>/<prefix>/<name>")
+    t.add_argument("--preset", default="default", help="tiny, default or paper (epochs, batch "
+                                                        "sizes, encoder layers)")
+    t.add_argument("--variant", help="pano_nav ablation (default 5h8g): 1h1g, 5h1g, 5h8g2s, "
+                                     "5h8g-conv, 15h8g-conv, 25h8g-conv, 15h8g-lstm, 5h8g-done")
+    t.add_argument("--split", default="goal", help="goal (the datasets' own: test goals never "
+                                                   "seen) or paper (random, as the paper)")
+    t.add_argument("--autoencoder", help="the autoencoder folder to embed with (default: the "
+                                         "one trained for --env under --out)")
+    t.add_argument("--epochs", type=int, help="override the preset's epochs")
+    t.add_argument("--batch-size", type=int, help="override the preset's batch size")
+    t.add_argument("--lr", type=float, help="override the learning rate (the paper's 1e-3)")
+    t.add_argument("--seed", type=int, default=0, help="seed of every random choice")
+    t.add_argument("--device", default="auto", help="auto (a GPU where there is one), cpu, cuda")
+    t.add_argument("--no-progress", action="store_true", help="no progress bars")
+    t.set_defaults(func=cmd_train)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    debug = args.debug or os.environ.get("PANO_DEBUG") == "1"
+    try:
+        return args.func(args)
+    except PanoError as exc:
+        if debug:
+            raise
+        print(f"pano-policy: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("pano-policy: interrupted (the last finished epoch is kept: the same command "
+              "resumes from it)", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,157 @@
+"""One model's training: epochs on ``accelerate.Accelerator`` (CPU or GPU alike, and more
+processes when launched so), a checkpoint after every epoch, the best epoch on the test split
+kept, and an interrupted run resumed from its last checkpoint.
+
+The work folder holds ``epoch-NNNN/`` (accelerate's state: weights, optimiser, RNG, plus
+``history.json``; only the last is kept) and ``best.safetensors``. Each is written under a
+``.partial`` name and renamed when complete, so a kill leaves the previous epoch intact.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+import time
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+from accelerate import Accelerator
+from safetensors.torch import load_file, save_file
+from torch import nn
+
+CHECKPOINT = "epoch-{:04d}"
+BEST = "best.safetensors"
+
+
+@dataclass(frozen=True)
+class Schedule:
+    """How long and how one model trains."""
+
+    epochs: int
+    batch_size: int
+    learning_rate: float
+    seed: int
+
+
+def accelerator_for(device: str) -> Accelerator:
+    """``auto`` uses a GPU where there is one; ``cpu`` / ``cuda`` force it."""
+    if device not in ("auto", "cpu", "cuda"):
+        raise ValueError(f"device must be auto, cpu or cuda, got {device!r}")
+    return Accelerator(cpu=device == "cpu" or (device == "auto" and not torch.cuda.is_available()))
+
+
+def batches(indices: np.ndarray, batch_size: int, rng: np.random.Generator, rank: int = 0,
+            world: int = 1) -> Iterator[np.ndarray]:
+    """A shuffled pass over ``indices`` in batches; each process gets its own share (all
+    batches have ``batch_size`` examples but the last; a lone example is dropped, as
+    BatchNorm cannot train on one)."""
+    order = rng.permutation(indices)[rank::world]
+    for at in range(0, len(order), batch_size):
+        chunk = order[at:at + batch_size]
+        if len(chunk) > 1:
+            yield chunk
+
+
+def _last_checkpoint(work: Path) -> Path | None:
+    done = sorted(p for p in work.glob("epoch-*") if p.is_dir() and not p.name.endswith(".partial"))
+    return done[-1] if done else None
+
+
+def _replace_dir(tmp: Path, final: Path) -> None:
+    shutil.rmtree(final, ignore_errors=True)
+    tmp.replace(final)
+
+
+class Trainer:
+    """Trains ``model`` (whose ``forward(batch)`` gives ``(loss, info)``) for a schedule."""
+
+    def __init__(self, model: nn.Module, params, schedule: Schedule, work: Path,
+                 accelerator: Accelerator, score: str, higher_is_better: bool):
+        self.schedule, self.work, self.acc = schedule, work, accelerator
+        self.score, self.higher = score, higher_is_better
+        torch.manual_seed(schedule.seed)
+        optimizer = torch.optim.Adam(params, lr=schedule.learning_rate)
+        self.model, self.optimizer = accelerator.prepare(model, optimizer)
+        self.history: list[dict] = []
+
+    @property
+    def unwrapped(self) -> nn.Module:
+        return self.acc.unwrap_model(self.model)
+
+    def resume(self) -> int:
+        """Load the last checkpoint in the work folder: the epochs already done (0 where the
+        checkpoint is past this schedule's epochs: that run starts afresh)."""
+        last = _last_checkpoint(self.work)
+        if last is None:
+            return 0
+        if len(json.loads((last / "history.json").read_text())) > self.schedule.epochs:
+            shutil.rmtree(self.work)
+            return 0
+        self.acc.load_state(str(last))
+        self.history = json.loads((last / "history.json").read_text())
+        return len(self.history)
+
+    def best_state(self) -> dict[str, torch.Tensor]:
+        return load_file(self.work / BEST)
+
+    def best(self) -> dict:
+        key = self.score
+        pick = max if self.higher else min
+        return pick(self.history, key=lambda h: h[key])
+
+    def fit(self, train: Callable[[np.random.Generator, int, int], Iterator[dict]],
+            steps: int, evaluate: Callable[[nn.Module], dict], progress: bool = True) -> list[dict]:
+        """Run the remaining epochs: ``train(rng, rank, world)`` yields the batches of one epoch
+        (``steps`` of them, for the bar); ``evaluate(model)`` gives the test metrics, among them
+        ``self.score``. Returns one record per epoch."""
+        from tqdm import tqdm
+
+        self.work.mkdir(parents=True, exist_ok=True)
+        for epoch in range(len(self.history) + 1, self.schedule.epochs + 1):
+            rng = np.random.default_rng([self.schedule.seed, epoch])
+            start = time.perf_counter()
+            self.model.train()
+            total, count = 0.0, 0
+            bar = tqdm(train(rng, self.acc.process_index, self.acc.num_processes), total=steps,
+                       desc=f"epoch {epoch}/{self.schedule.epochs}", unit="batch",
+                       disable=not (progress and self.acc.is_main_process), leave=False)
+            for batch in bar:
+                loss, _ = self.model(batch)
+                self.optimizer.zero_grad(set_to_none=True)
+                self.acc.backward(loss)
+                self.optimizer.step()
+                total, count = total + loss.item(), count + 1
+                bar.set_postfix(loss=f"{total / count:.4f}")
+            bar.close()
+            self.model.eval()
+            with torch.no_grad():
+                metrics = evaluate(self.unwrapped)
+            record = {"epoch": epoch, "train_loss": total / max(count, 1), **metrics,
+                      "seconds": round(time.perf_counter() - start, 2)}
+            self.history.append(record)
+            if self.acc.is_main_process:
+                self._checkpoint(epoch, record)
+            self.acc.wait_for_everyone()
+        return self.history
+
+    def _checkpoint(self, epoch: int, record: dict) -> None:
+        if self.best() is record:
+            tmp = self.work / (BEST + ".partial")
+            save_file({k: v.contiguous() for k, v in self.unwrapped.state_dict().items()},
+                      str(tmp))
+            tmp.replace(self.work / BEST)
+        final = self.work / CHECKPOINT.format(epoch)
+        tmp = final.with_name(final.name + ".partial")
+        shutil.rmtree(tmp, ignore_errors=True)
+        self.acc.save_state(str(tmp))
+        (tmp / "history.json").write_text(json.dumps(self.history, indent=1))
+        _replace_dir(tmp, final)
+        for old in self.work.glob("epoch-*"):
+            if old != final:
+                shutil.rmtree(old, ignore_errors=True)
+        print(f"epoch {epoch}/{self.schedule.epochs}: "
+              + ", ".join(f"{k} {v:.4f}" for k, v in record.items()
+                          if k != "epoch" and isinstance(v, float)), flush=True)

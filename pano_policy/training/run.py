@@ -1,0 +1,570 @@
+"""``pano-policy train``: each model as a registered task that finds its datasets, trains
+with the ``Trainer`` and writes a self-contained model folder.
+
+A model folder (``<out>/<prefix>/<env>-<type>[-<variant>]``, named like a Hub repo id) holds
+``config.json``, ``model.safetensors``, the processors' files, ``README.md`` (the model card),
+``metrics.json``, ``training.json`` (what it was trained from: datasets, autoencoder, schedule,
+the hash of all that) and its PNGs. It is written to a ``.partial`` folder and renamed when
+complete; the same request again finds the same ``training.json`` hash and says up to date.
+"""
+
+from __future__ import annotations
+
+import json
+import shlex
+import shutil
+import sys
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from pano_dataset.errors import PanoError
+from pano_dataset.format.features import ACTION, DEPTH, REWARD, RGB
+from pano_dataset.hashing import files_sha256, json_sha256
+from pano_dataset.paths import cache_dir
+from pano_dataset.sim.actions import ACTION_NAMES
+from pano_policy.policies.encoder import EncoderConfig
+from pano_policy.policies.frames import EMBEDDINGS
+from pano_policy.training import cache, figures, metrics
+from pano_policy.training.data import decoded, find_sources
+from pano_policy.training.loop import Schedule, Trainer, accelerator_for, batches
+from pano_policy.training.presets import preset
+from pano_policy.training.samples import SPLITS, pair_examples, policy_examples
+
+TRAINING = "training.json"
+METRICS = "metrics.json"
+PAIR_KINDS = ["positive", "hard_negative", "easy_negative"]
+EVAL_BATCH = 1024
+
+
+def models_home() -> Path:
+    """Where models go without ``--out``: ``$PANO_MODELS_HOME``, else ``<pano cache>/models``
+    (``~/.cache/pano/models``), apart from the datasets."""
+    import os
+
+    return Path(os.environ.get("PANO_MODELS_HOME") or cache_dir() / "models")
+
+
+@dataclass(frozen=True)
+class Request:
+    """One ``pano-policy train`` call."""
+
+    model: str
+    env: str
+    data: Path
+    out: Path
+    preset: str = "default"
+    variant: str | None = None
+    split: str = "goal"
+    epochs: int | None = None
+    batch_size: int | None = None
+    learning_rate: float | None = None
+    seed: int = 0
+    device: str = "auto"
+    progress: bool = True
+    autoencoder: Path | None = None
+    command: str = field(default_factory=lambda: shlex.join(["pano-policy", *sys.argv[1:]]))
+
+    def check(self) -> None:
+        """Refuse bad values before any work."""
+        preset(self.preset)
+        if self.split not in SPLITS:
+            raise PanoError(f"unknown split {self.split!r}; choose one of {', '.join(SPLITS)}")
+        for name in ("epochs", "batch_size"):
+            value = getattr(self, name)
+            if value is not None and value < 1:
+                raise PanoError(f"--{name.replace('_', '-')} must be at least 1, got {value}")
+        if self.batch_size == 1:
+            raise PanoError("--batch-size must be at least 2 (BatchNorm)")
+        if self.learning_rate is not None and not self.learning_rate > 0:
+            raise PanoError(f"--lr must be positive, got {self.learning_rate}")
+        if self.device not in ("auto", "cpu", "cuda"):
+            raise PanoError(f"--device must be auto, cpu or cuda, got {self.device!r}")
+        from pano_policy.policies.pano_nav.configuration_pano_nav import VARIANTS
+
+        if self.variant is not None and self.variant not in VARIANTS:
+            raise PanoError(f"unknown variant {self.variant!r}; choose one of "
+                            f"{', '.join(VARIANTS)}")
+        if self.device == "cuda" and not torch.cuda.is_available():
+            raise PanoError("--device cuda: no GPU here (use --device auto or cpu)")
+
+    def schedule(self, stage: str) -> Schedule:
+        p = preset(self.preset)
+        s = getattr(p, stage)
+        return Schedule(self.epochs or s.epochs, self.batch_size or s.batch_size,
+                        self.learning_rate or p.learning_rate, self.seed)
+
+
+TASKS: dict[str, type[Task]] = {}
+
+
+def register_task(cls):
+    TASKS[cls.model] = cls
+    return cls
+
+
+def model_sha256(folder: Path) -> str:
+    """A model's identity: the hash of its config and weights."""
+    return files_sha256([folder / "config.json", folder / "model.safetensors"], folder)[0]
+
+
+def read_model_type(folder: Path) -> str:
+    """The ``type`` in a model folder's config.json; a clear error for anything else."""
+    path = folder / "config.json"
+    try:
+        kind = json.loads(path.read_text()).get("type")
+    except (OSError, ValueError) as exc:
+        raise PanoError(f"{path}: not a model folder's config ({exc})") from exc
+    known = ("pano_autoencoder", "pano_nav", "pano_goal_checker")
+    if kind not in known:
+        raise PanoError(f"{folder}: a model of unknown type {kind!r} (pano trains "
+                        f"{', '.join(known)})")
+    return kind
+
+
+def load_autoencoder(folder: Path):
+    """The trained autoencoder in ``folder`` (type checked) and its hash."""
+    from pano_policy.policies.pano_autoencoder.modeling_pano_autoencoder import (
+        PanoAutoencoderPolicy,
+    )
+
+    kind = read_model_type(folder)
+    if kind != "pano_autoencoder":
+        raise PanoError(f"{folder}: a {kind} model, not an autoencoder")
+    model = PanoAutoencoderPolicy.from_pretrained(folder)
+    model.config.device = "cpu"
+    return model.to("cpu").eval(), model_sha256(folder)
+
+
+class Task:
+    """One model's training; subclasses say what it needs and how it learns."""
+
+    model: str
+    type_name: str
+    kinds: list[str]
+    stage: str
+    score: str
+    higher_is_better: bool
+
+    def __init__(self, request: Request):
+        self.request = request
+        self.sources = find_sources(request.data, request.env, self.kinds)
+        self.schedule = request.schedule(self.stage)
+        self.prefix = next(iter(self.sources.values())).repo_id.split("/")[0]
+
+    @property
+    def resolution(self) -> int:
+        return next(iter(self.sources.values())).resolution
+
+    def name(self) -> str:
+        return f"{self.request.env}-{self.type_name}" + (
+            "-paper-split" if self.request.split == "paper" else "")
+
+    @property
+    def folder(self) -> Path:
+        return self.request.out / self.prefix / self.name()
+
+    def record(self) -> dict:
+        """Everything the model depends on: its hash decides "up to date"."""
+        return {"type": self.type_name, "config": self.config_dict(),
+                "schedule": asdict(self.schedule), "split": self.request.split,
+                "datasets": {k: s.describe() for k, s in self.sources.items()}}
+
+    def config_dict(self) -> dict:
+        raise NotImplementedError
+
+    def build(self):
+        """A fresh model (its weights seeded)."""
+        raise NotImplementedError
+
+    def run(self) -> Path:
+        record = self.record()
+        digest = json_sha256(record)
+        done = self.folder / TRAINING
+        if done.is_file() and json.loads(done.read_text()).get("sha256") == digest:
+            print(f"{self.folder}: up to date")
+            return self.folder
+        # the work folder is the same for any number of epochs: a longer run resumes
+        unbounded = json_sha256({**record, "schedule": {**record["schedule"], "epochs": None}})
+        work = self.request.out / ".work" / self.prefix / f"{self.name()}-{unbounded[:12]}"
+        torch.manual_seed(self.schedule.seed)
+        model = self.build()
+        trainer = Trainer(model, self.params(model), self.schedule, work,
+                          accelerator_for(self.request.device), self.score,
+                          self.higher_is_better)
+        if trainer.resume():
+            print(f"{self.name()}: resuming after epoch {len(trainer.history)} ({work})")
+        history = trainer.fit(self.train_batches, self.steps(), self.evaluate,
+                              self.request.progress)
+        best = trainer.best()
+        model.load_state_dict(trainer.best_state())
+        model.eval()
+        self.write(model, history, best, {**record, "sha256": digest,
+                                          "command": self.request.command})
+        shutil.rmtree(work, ignore_errors=True)
+        return self.folder
+
+    def params(self, model):
+        return model.parameters()
+
+    def steps(self) -> int:
+        raise NotImplementedError
+
+    def train_batches(self, rng: np.random.Generator, rank: int, world: int):
+        raise NotImplementedError
+
+    def evaluate(self, model) -> dict:
+        raise NotImplementedError
+
+    def report(self, model, folder: Path) -> dict:
+        """The test metrics and their pictures, written into ``folder``."""
+        raise NotImplementedError
+
+    def write(self, model, history: list[dict], best: dict, record: dict) -> None:
+        from pano_policy.training.card import model_card
+
+        final = self.folder
+        tmp = final.with_name(final.name + ".partial")
+        shutil.rmtree(tmp, ignore_errors=True)
+        model.save_pretrained(tmp)
+        pre, post = self.processors(model)
+        pre.save_pretrained(tmp)
+        post.save_pretrained(tmp)
+        figures.training_curve(history, tmp / "training_curve.png",
+                               f"{self.name()} ({self.request.split} split)")
+        report = {"best_epoch": best["epoch"], **self.report(model, tmp)}
+        (tmp / METRICS).write_text(json.dumps({"test": report, "history": history}, indent=1))
+        (tmp / TRAINING).write_text(json.dumps(record, indent=1, sort_keys=True))
+        (tmp / "README.md").write_text(model_card(self, record, report))
+        final.parent.mkdir(parents=True, exist_ok=True)
+        shutil.rmtree(final, ignore_errors=True)
+        tmp.replace(final)
+        print(f"{final}: written (best epoch {best['epoch']}: "
+              + ", ".join(f"{k} {v:.4f}" for k, v in report.items() if isinstance(v, float))
+              + ")")
+
+    def processors(self, model):
+        from lerobot.policies.factory import make_pre_post_processors
+
+        return make_pre_post_processors(model.config)
+
+
+@register_task
+class AutoencoderTask(Task):
+    """The RGBD autoencoder on the ``<env>-autoencoder`` views; best = least test MSE."""
+
+    model = "autoencoder"
+    type_name = "pano_autoencoder"
+    kinds = ["autoencoder"]
+    stage = "autoencoder"
+    score = "test_loss"
+    higher_is_better = False
+
+    def __init__(self, request: Request):
+        super().__init__(request)
+        self.encoder = encoder_config(self.resolution, preset(request.preset).encoder_layers)
+
+    def config_dict(self) -> dict:
+        return {"encoder": asdict(self.encoder)}
+
+    def build(self):
+        from pano_policy.policies.pano_autoencoder.modeling_pano_autoencoder import (
+            PanoAutoencoderConfig,
+            PanoAutoencoderPolicy,
+        )
+
+        config = PanoAutoencoderConfig(encoder=self.encoder, device="cpu",
+                                       learning_rate=self.schedule.learning_rate)
+        return PanoAutoencoderPolicy(config)
+
+    @property
+    def frames(self):
+        if not hasattr(self, "_frames"):
+            self._frames = decoded(self.sources["autoencoder"], self.request.progress)
+            n_train = self._train_frames()
+            self._train = np.arange(n_train)
+            self._test = np.arange(n_train, len(self._frames.rgb))
+        return self._frames
+
+    def _train_frames(self) -> int:
+        eps = self.sources["autoencoder"].episodes()
+        train = eps["split"] == "train"
+        return int(eps["num_frames"][train].sum())
+
+    def batch(self, rows: np.ndarray) -> dict:
+        rows = np.sort(rows)  # memory-mapped reads in file order
+        return {RGB: torch.from_numpy(self.frames.rgb[rows]),
+                DEPTH: torch.from_numpy(self.frames.depth[rows].astype(np.int32))}
+
+    def steps(self) -> int:
+        self.frames  # noqa: B018 - decode before the first epoch's bar
+        return -(-len(self._train) // self.schedule.batch_size)
+
+    def train_batches(self, rng, rank, world):
+        self.frames  # noqa: B018
+        for rows in batches(self._train, self.schedule.batch_size, rng, rank, world):
+            yield self.batch(rows)
+
+    def _reconstructions(self, model, rows: np.ndarray):
+        b = self.batch(rows)
+        x = model.inputs(b)
+        return x, model.reconstruct(x)
+
+    def evaluate(self, model) -> dict:
+        self.frames  # noqa: B018
+        total = 0.0
+        for at in range(0, len(self._test), EVAL_BATCH):
+            x, y = self._reconstructions(model, self._test[at:at + EVAL_BATCH])
+            total += torch.nn.functional.mse_loss(y, x, reduction="sum").item() / x[0].numel()
+        return {"test_loss": total / max(len(self._test), 1)}
+
+    def report(self, model, folder: Path) -> dict:
+        with torch.no_grad():
+            mse = self.evaluate(model)["test_loss"]
+            pick = self._test[np.linspace(0, len(self._test) - 1, 8).astype(int)]
+            x, y = self._reconstructions(model, pick)
+        figures.reconstruction_grid(x.numpy(), y.numpy(), folder / "reconstructions.png",
+                                    f"{self.name()}: test views (top) and reconstructions")
+        return {"test_mse": mse, "test_psnr_db": metrics.psnr(mse),
+                "test_views": int(len(self._test)),
+                "embedding_dim": self.encoder.embedding_dim,
+                "latent_shape": [self.encoder.latent_channels, self.encoder.latent_side,
+                                 self.encoder.latent_side]}
+
+
+def encoder_config(resolution: int, layers: int) -> EncoderConfig:
+    """The encoder for the datasets' resolution; a clear error where the layers cannot fit."""
+    try:
+        return EncoderConfig(resolution=resolution, num_layers=layers)
+    except ValueError as exc:
+        raise PanoError(f"{exc} (the datasets are {resolution}²)") from exc
+
+
+class EmbeddingTask(Task):
+    """A model trained on the autoencoder's embeddings (cached), with the encoder inside."""
+
+    def __init__(self, request: Request):
+        super().__init__(request)
+        folder = request.autoencoder or (request.out / self.prefix /
+                                         f"{request.env}-pano_autoencoder")
+        if not (folder / "config.json").is_file():
+            raise PanoError(f"{folder}: no trained autoencoder; train it first with "
+                            f"pano-policy train --model autoencoder --env {request.env}")
+        self.autoencoder, self.autoencoder_sha256 = load_autoencoder(folder)
+        self.autoencoder_folder = folder
+        enc = self.autoencoder.config.encoder
+        if enc.resolution != self.resolution:
+            raise PanoError(f"{folder}: the autoencoder takes {enc.resolution}² images, the "
+                            f"datasets are {self.resolution}²")
+        trained_env = json.loads((folder / TRAINING).read_text())["datasets"]["autoencoder"]
+        if not trained_env["repo_id"].endswith(f"/{request.env}-autoencoder"):
+            raise PanoError(f"{folder}: an autoencoder of {trained_env['repo_id']}, not of "
+                            f"the {request.env} datasets")
+
+    def record(self) -> dict:
+        return {**super().record(), "autoencoder_sha256": self.autoencoder_sha256}
+
+    def embeddings(self, kind: str) -> np.ndarray:
+        return cache.embeddings(self.sources[kind], self.autoencoder.encoder,
+                                self.autoencoder_sha256, self.request.progress)
+
+    def build(self):
+        model = self.new_model()
+        model.encoder.load_state_dict(self.autoencoder.encoder.state_dict())
+        return model
+
+    def params(self, model):
+        return model.get_optim_params()
+
+    def steps(self) -> int:
+        return -(-len(self.examples.train) // self.schedule.batch_size)
+
+    def inputs(self, rows: np.ndarray) -> torch.Tensor:
+        return torch.from_numpy(self.examples.gather(rows, *self.tables))
+
+    def train_batches(self, rng, rank, world):
+        for rows in batches(self.examples.train, self.schedule.batch_size, rng, rank, world):
+            yield self.batch(rows)
+
+    def predict(self, model, rows: np.ndarray) -> tuple[float, np.ndarray]:
+        """Test loss (mean) and the softmax outputs of the examples ``rows``."""
+        total, out = 0.0, []
+        for at in range(0, len(rows), EVAL_BATCH):
+            chunk = rows[at:at + EVAL_BATCH]
+            logits = model.logits(self.inputs(chunk))
+            total += torch.nn.functional.cross_entropy(
+                logits, torch.from_numpy(self.examples.labels[chunk]), reduction="sum").item()
+            out.append(logits.softmax(-1).numpy())
+        return total / max(len(rows), 1), np.concatenate(out)
+
+
+@register_task
+class NavTask(EmbeddingTask):
+    """The navigation policy on ``<env>-trajectories``; best = highest test accuracy."""
+
+    model = "nav"
+    type_name = "pano_nav"
+    kinds = ["trajectories", "panoramas"]
+    stage = "nav"
+    score = "test_accuracy"
+    higher_is_better = True
+
+    def __init__(self, request: Request):
+        super().__init__(request)
+        from pano_policy.policies.pano_nav.configuration_pano_nav import DEFAULT_VARIANT
+
+        self.variant = request.variant or DEFAULT_VARIANT
+        self.config = self.new_config()
+        self.examples = policy_examples(self.sources["trajectories"], self.sources["panoramas"],
+                                        self.config.offsets, self.config.goal_views,
+                                        self.config.predict_done, request.split, request.seed)
+
+    @property
+    def tables(self):
+        if not hasattr(self, "_tables"):
+            self._tables = (self.embeddings("trajectories"), self.embeddings("panoramas"))
+        return self._tables
+
+    def name(self) -> str:
+        from pano_policy.policies.pano_nav.configuration_pano_nav import DEFAULT_VARIANT
+
+        base = f"{self.request.env}-{self.type_name}"
+        base += "" if self.variant == DEFAULT_VARIANT else f"-{self.variant}"
+        return base + ("-paper-split" if self.request.split == "paper" else "")
+
+    def new_config(self):
+        from pano_policy.policies.pano_nav.configuration_pano_nav import PanoNavConfig
+
+        return PanoNavConfig.for_variant(
+            self.variant, encoder=self.autoencoder.config.encoder, device="cpu",
+            learning_rate=self.schedule.learning_rate,
+            autoencoder_sha256=self.autoencoder_sha256)
+
+    def config_dict(self) -> dict:
+        from draccus import encode
+
+        return encode(self.config)
+
+    def new_model(self):
+        from pano_policy.policies.pano_nav.modeling_pano_nav import PanoNavPolicy
+
+        return PanoNavPolicy(self.config)
+
+    @property
+    def classes(self) -> list[str]:
+        return ACTION_NAMES[: self.config.outputs]
+
+    def batch(self, rows: np.ndarray) -> dict:
+        onehot = np.eye(len(ACTION_NAMES), dtype=np.float32)[self.examples.labels[rows]]
+        return {EMBEDDINGS: self.inputs(rows), ACTION: torch.from_numpy(onehot)}
+
+    def evaluate(self, model) -> dict:
+        loss, probs = self.predict(model, self.examples.test)
+        acc = float((probs.argmax(1) == self.examples.labels[self.examples.test]).mean())
+        return {"test_loss": loss, "test_accuracy": acc}
+
+    def report(self, model, folder: Path) -> dict:
+        test = self.examples.test
+        with torch.no_grad():
+            _, probs = self.predict(model, test)
+        labels = self.examples.labels[test]
+        r = metrics.classification_report(labels, probs.argmax(1), self.classes)
+        figures.confusion_figure(r["confusion"], self.classes, folder / "confusion.png",
+                                 f"{self.name()}: test split ({self.request.split})")
+        train_labels = self.examples.labels[self.examples.train]
+        majority = int(np.bincount(train_labels, minlength=len(self.classes)).argmax())
+        return {"test_accuracy": r["accuracy"], "test_examples": r["count"],
+                "always_" + self.classes[majority]: float((labels == majority).mean()),
+                "confusion": r["confusion"], "per_class": r["per_class"],
+                "variant": self.variant}
+
+
+@register_task
+class GoalCheckerTask(EmbeddingTask):
+    """The goal checker on ``<env>-goal_pairs``; best = highest test accuracy."""
+
+    model = "goal_checker"
+    type_name = "pano_goal_checker"
+    kinds = ["goal_pairs", "panoramas"]
+    stage = "goal_checker"
+    score = "test_accuracy"
+    higher_is_better = True
+
+    def __init__(self, request: Request):
+        super().__init__(request)
+        from pano_policy.policies.pano_goal_checker.configuration_pano_goal_checker import (
+            PanoGoalCheckerConfig,
+        )
+
+        self.config = PanoGoalCheckerConfig(
+            encoder=self.autoencoder.config.encoder, device="cpu",
+            learning_rate=self.schedule.learning_rate,
+            autoencoder_sha256=self.autoencoder_sha256)
+        self.examples = pair_examples(self.sources["goal_pairs"], self.sources["panoramas"],
+                                      request.split, request.seed)
+
+    @property
+    def tables(self):
+        if not hasattr(self, "_tables"):
+            self._tables = (self.embeddings("goal_pairs"), self.embeddings("panoramas"))
+        return self._tables
+
+    def config_dict(self) -> dict:
+        from draccus import encode
+
+        return encode(self.config)
+
+    def new_model(self):
+        from pano_policy.policies.pano_goal_checker.modeling_pano_goal_checker import (
+            PanoGoalCheckerRewardModel,
+        )
+
+        return PanoGoalCheckerRewardModel(self.config)
+
+    def batch(self, rows: np.ndarray) -> dict:
+        reward = self.examples.labels[rows].astype(np.float32)[:, None]
+        return {EMBEDDINGS: self.inputs(rows), REWARD: torch.from_numpy(reward)}
+
+    def evaluate(self, model) -> dict:
+        loss, probs = self.predict(model, self.examples.test)
+        pred = probs[:, 1] > self.config.threshold
+        acc = float((pred == self.examples.labels[self.examples.test]).mean())
+        return {"test_loss": loss, "test_accuracy": acc}
+
+    def report(self, model, folder: Path) -> dict:
+        test = self.examples.test
+        with torch.no_grad():
+            _, probs = self.predict(model, test)
+        r = metrics.binary_report(self.examples.labels[test], probs[:, 1],
+                                  self.examples.kinds[test], PAIR_KINDS, self.config.threshold)
+        return {"test_accuracy": r["accuracy"], "test_precision": r["precision"],
+                "test_recall": r["recall"], "test_examples": r["count"],
+                "by_kind": r["by_kind"]}
+
+    def processors(self, model):
+        from lerobot.rewards.factory import make_reward_pre_post_processors
+
+        return make_reward_pre_post_processors(model.config)
+
+
+ORDER = ["autoencoder", "nav", "goal_checker"]
+MODELS = [*ORDER, "all"]
+
+
+def train(request: Request) -> list[Path]:
+    """Train ``request.model`` (or all three in order) and return the model folders."""
+    request.check()
+    if request.model not in MODELS:
+        raise PanoError(f"unknown model {request.model!r}; choose one of {', '.join(MODELS)}")
+    order = ORDER if request.model == "all" else [request.model]
+    if request.variant is not None and "nav" not in order:
+        raise PanoError("--variant applies to --model nav (or all)")
+    if request.model != "all":
+        return [TASKS[request.model](request).run()]
+    done: list[Path] = []
+    for model in order:  # the autoencoder must exist before the others look for it
+        done.append(TASKS[model](request).run())
+    return done
+

@@ -1,0 +1,114 @@
+"""Training examples as index arrays into the embedding caches, and their split.
+
+A policy example is the rows of its history frames (oldest first; before an episode's first
+frame the first frame repeats, as lerobot's loader pads) and the rows of its goal's panorama
+views, with the expert's action. A goal-checker example is a pair's row, its goal's 8 view
+rows, the label (``next.reward``) and the pair's kind.
+
+Two splits: ``goal`` (the datasets' own: test goals are never seen in training — the
+headline) and ``paper`` (the paper's: a random 80/20 of the training goals' trajectories, a
+random 90/10 of their pairs; the test goals' data is left out), seeded.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from pano_dataset.errors import PanoError
+from pano_dataset.format.features import ACTION, GOAL_INDEX, PAIR_KIND, REWARD, VIEW_INDEX
+from pano_dataset.sim.actions import ACTION_NAMES
+from pano_dataset.sim.simulator import PANORAMA_VIEWS
+from pano_policy.training.data import Source
+
+SPLITS = ("goal", "paper")
+PAPER_TEST_FRACTION = {"trajectories": 0.2, "goal_pairs": 0.1}
+STOP = ACTION_NAMES.index("stop")
+
+
+@dataclass(frozen=True)
+class Examples:
+    """Index arrays of one model's examples; ``train``/``test`` select among them."""
+
+    frames: np.ndarray
+    """(N, F) rows of the frames' embeddings (policy: the history, oldest first; goal checker:
+    the pair's current view, F = 1)."""
+    goals: np.ndarray
+    """(N, G) rows of the goal views' embeddings in the panoramas root, view order."""
+    labels: np.ndarray
+    """(N,) class: the expert's action (forward, left, right, stop) or at-goal (1) / not (0)."""
+    kinds: np.ndarray
+    """(N,) the pair kind (goal checker) or the episode index (policy)."""
+    train: np.ndarray
+    """Example indices of the training split."""
+    test: np.ndarray
+    """Example indices of the test split (where the best epoch is chosen and metrics told)."""
+
+    def gather(self, which: np.ndarray, frame_emb: np.ndarray, goal_emb: np.ndarray) -> np.ndarray:
+        """(len(which), F + G, D) float32 embeddings of the chosen examples."""
+        frames = frame_emb[self.frames[which].ravel()].reshape(len(which), self.frames.shape[1], -1)
+        goals = goal_emb[self.goals[which].ravel()].reshape(len(which), self.goals.shape[1], -1)
+        return np.concatenate([frames, goals], axis=1).astype(np.float32)
+
+
+def goal_view_rows(panoramas: Source) -> np.ndarray:
+    """(goals, 8) row of each goal's view ``k`` in the panoramas root."""
+    goal = panoramas.column(GOAL_INDEX).astype(np.int64)
+    view = panoramas.column(VIEW_INDEX).astype(np.int64)
+    rows = np.full((goal.max() + 1, PANORAMA_VIEWS), -1, np.int64)
+    rows[goal, view] = np.arange(len(goal))
+    if (rows < 0).any():
+        raise PanoError(f"{panoramas.root}: a goal lacks some of its {PANORAMA_VIEWS} views")
+    return rows
+
+
+def _split(episode: np.ndarray, n_train_episodes: int, split: str, test_fraction: float,
+           seed: int, by_episode: bool) -> tuple[np.ndarray, np.ndarray]:
+    if split not in SPLITS:
+        raise PanoError(f"unknown split {split!r}; choose one of {', '.join(SPLITS)}")
+    in_train_goals = episode < n_train_episodes
+    if split == "goal":
+        return np.flatnonzero(in_train_goals), np.flatnonzero(~in_train_goals)
+    rng = np.random.default_rng([seed, 7])
+    if by_episode:  # whole trajectories go to one side
+        chosen = rng.permutation(n_train_episodes)[: max(1, round(test_fraction *
+                                                                  n_train_episodes))]
+        test = in_train_goals & np.isin(episode, chosen)
+    else:
+        pick = np.flatnonzero(in_train_goals)
+        test = np.zeros(len(episode), bool)
+        test[rng.permutation(pick)[: max(1, round(test_fraction * len(pick)))]] = True
+    return np.flatnonzero(in_train_goals & ~test), np.flatnonzero(test)
+
+
+def policy_examples(trajectories: Source, panoramas: Source, offsets: list[int],
+                    goal_views: int, with_stop: bool, split: str, seed: int) -> Examples:
+    """Every trajectory frame (its ``stop`` frames only ``with_stop``) as a policy example."""
+    episode = trajectories.column("episode_index").astype(np.int64)
+    index = trajectories.column("index").astype(np.int64)
+    if not np.array_equal(index, np.arange(len(index))):
+        raise PanoError(f"{trajectories.root}: the frames' index is not 0..N-1 in file order")
+    starts = np.flatnonzero(np.r_[True, episode[1:] != episode[:-1]])
+    first = starts[np.searchsorted(starts, index, side="right") - 1]
+    history = np.maximum(index[:, None] + np.asarray(offsets)[None], first[:, None])
+    labels = trajectories.vectors(ACTION).argmax(1).astype(np.int64)
+    goal = trajectories.column(GOAL_INDEX).astype(np.int64)
+    goals = goal_view_rows(panoramas)[goal][:, :goal_views]
+    keep = np.ones(len(labels), bool) if with_stop else labels != STOP
+    history, goals, labels, episode = history[keep], goals[keep], labels[keep], episode[keep]
+    train, test = _split(episode, trajectories.train_episodes, split,
+                         PAPER_TEST_FRACTION["trajectories"], seed, by_episode=True)
+    return Examples(history, goals, labels, episode, train, test)
+
+
+def pair_examples(pairs: Source, panoramas: Source, split: str, seed: int) -> Examples:
+    """Every goal pair as a goal-checker example."""
+    goal = pairs.column(GOAL_INDEX).astype(np.int64)
+    labels = np.rint(pairs.column(REWARD)).astype(np.int64)
+    kinds = pairs.column(PAIR_KIND).astype(np.int64)
+    episode = pairs.column("episode_index").astype(np.int64)
+    train, test = _split(episode, pairs.train_episodes, split,
+                         PAPER_TEST_FRACTION["goal_pairs"], seed, by_episode=False)
+    return Examples(np.arange(len(goal))[:, None], goal_view_rows(panoramas)[goal], labels, kinds,
+                    train, test)

@@ -1,0 +1,219 @@
+"""``pano-policy train`` on a tiny build: the three model folders, up to date on a rerun, the
+embedding cache keyed by autoencoder and dataset, resume after a kill, and bad input refused
+in one line before any work."""
+
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from helpers import manifest
+from helpers import one_line_error as _one_line_error
+
+from pano_policy.cli import main
+
+
+def one_line_error(capsys, args, *needles):
+    _one_line_error(capsys, args, *needles, main=main)
+
+
+FILES = {"config.json", "model.safetensors", "README.md", "metrics.json", "training.json",
+         "training_curve.png"}
+
+
+def _train(data, out, *extra):
+    return main(["train", "--env", "house2", "--preset", "tiny", "--data", str(data), "--out",
+                 str(out), "--no-progress", "--device", "cpu", *extra])
+
+
+@pytest.fixture(scope="module")
+def trained(tiny_build, tmp_path_factory):
+    data = tiny_build["panoramas"].parent
+    out = tmp_path_factory.mktemp("models")
+    assert _train(data, out, "--model", "all") == 0
+    return data, out
+
+
+def _folder(out, name):
+    return out / "pano" / f"house2-{name}"
+
+
+def test_all_trains_the_three_models_into_self_contained_folders(trained):
+    data, out = trained
+    for name, extra in [("pano_autoencoder", {"reconstructions.png"}),
+                        ("pano_nav", {"confusion.png"}), ("pano_goal_checker", set())]:
+        folder = _folder(out, name)
+        files = {p.name for p in folder.iterdir()}
+        assert FILES | extra <= files, (name, files)
+        assert not any(f.endswith((".pt", ".pkl", ".bin", ".partial")) for f in files)
+        record = json.loads((folder / "training.json").read_text())
+        card = (folder / "README.md").read_text()
+        for d in record["datasets"].values():
+            root = data / d["repo_id"].split("/")[1]
+            assert d["content_sha256"] == manifest(root)["content_sha256"]
+            assert d["repo_id"] in card and d["content_sha256"][:16] in card
+        assert record["command"].startswith("pano-policy") and "training_curve.png" in card
+        test = json.loads((folder / "metrics.json").read_text())["test"]
+        assert test["best_epoch"] >= 1
+    assert json.loads((_folder(out, "pano_nav") / "config.json").read_text())[
+        "autoencoder_sha256"] == _ae_sha(out)
+    gc = json.loads((_folder(out, "pano_goal_checker") / "metrics.json").read_text())["test"]
+    assert set(gc["by_kind"]) == {"positive", "hard_negative", "easy_negative"}
+
+
+def _ae_sha(out):
+    from pano_policy.training.run import model_sha256
+
+    return model_sha256(_folder(out, "pano_autoencoder"))
+
+
+def test_the_same_command_again_is_up_to_date(trained, capsys):
+    data, out = trained
+    before = {p: p.stat().st_mtime_ns for p in (out / "pano").rglob("*") if p.is_file()}
+    assert _train(data, out, "--model", "all") == 0
+    assert capsys.readouterr().out.count("up to date") == 3
+    after = {p: p.stat().st_mtime_ns for p in (out / "pano").rglob("*") if p.is_file()}
+    assert before == after
+
+
+def test_the_embedding_cache_is_keyed_by_autoencoder_and_dataset(trained, tmp_path):
+    from pano_policy.training.cache import cache_key
+    from pano_policy.training.data import open_source
+
+    data, out = trained
+    source = open_source(data / "house2-trajectories", "trajectories")
+    key = cache_key(_ae_sha(out), source)
+    assert key != cache_key("0" * 64, source)  # another autoencoder
+    copied = tmp_path / "house2-trajectories"
+    shutil.copytree(source.root, copied)
+    m = json.loads((copied / "pano" / "manifest.json").read_text())
+    m["content_sha256"] = "f" * 64  # a dataset with other content
+    (copied / "pano" / "manifest.json").write_text(json.dumps(m))
+    assert cache_key(_ae_sha(out), open_source(copied, "trajectories")) != key
+
+
+def test_a_foreign_embedding_cache_is_refused(trained, tmp_path, capsys):
+    from pano_dataset.paths import cache_dir
+    from pano_policy.training.cache import cache_folder
+    from pano_policy.training.data import open_source
+
+    data, out = trained
+    source = open_source(data / "house2-goal_pairs", "goal_pairs")
+    folder = cache_folder(_ae_sha(out), source)
+    assert folder.is_dir() and folder.is_relative_to(cache_dir())
+    meta = json.loads((folder / "meta.json").read_text())
+    good = (folder / "meta.json").read_text()
+    try:
+        (folder / "meta.json").write_text(json.dumps({**meta, "dataset_sha256": "0" * 64}))
+        shutil.rmtree(_folder(out, "pano_goal_checker"))
+        one_line_error(capsys, ["train", "--model", "goal_checker", "--env", "house2",
+                                "--preset", "tiny", "--data", str(data), "--out", str(out),
+                                "--no-progress"],
+                       "embedding cache of another autoencoder or dataset", str(folder))
+    finally:
+        (folder / "meta.json").write_text(good)
+    assert _train(data, out, "--model", "goal_checker") == 0
+
+
+def _cli(*args):
+    return [sys.executable, "-c", "import sys; from pano_policy.cli import main; "
+            "sys.exit(main(sys.argv[1:]))", *args]
+
+
+def test_a_killed_training_resumes_from_its_last_epoch(trained, tmp_path):
+    data, out = trained
+    ae = _folder(out, "pano_autoencoder")
+    args = ["train", "--model", "nav", "--env", "house2", "--preset", "tiny", "--data", str(data),
+            "--out", str(tmp_path), "--autoencoder", str(ae), "--epochs", "400",
+            "--no-progress", "--device", "cpu"]
+    proc = subprocess.Popen(_cli(*args), stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                            text=True, env={**os.environ, "OMP_NUM_THREADS": "1"})
+    deadline = time.monotonic() + 240
+    work = tmp_path / ".work" / "pano"
+    while time.monotonic() < deadline and not list(work.glob("*/epoch-0003")) \
+            and not list(work.glob("*/epoch-00[1-9]*")):
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGINT)
+    proc.communicate(timeout=120)
+    (ckpt,) = [p for p in work.glob("*/epoch-*") if not p.name.endswith(".partial")]
+    done = int(ckpt.name.split("-")[1])
+    assert 1 <= done < 400 and not (tmp_path / "pano" / "house2-pano_nav").exists()
+    args[args.index("400")] = str(done + 2)
+    result = subprocess.run(_cli(*args), capture_output=True, text=True, timeout=300)
+    assert result.returncode == 0, result.stderr[-2000:]
+    assert f"resuming after epoch {done}" in result.stdout
+    history = json.loads((tmp_path / "pano" / "house2-pano_nav" / "metrics.json").read_text())[
+        "history"]
+    assert [h["epoch"] for h in history] == list(range(1, done + 3))
+    assert not list(work.glob("*"))  # the work folder goes once the model is written
+
+
+def test_bad_input_is_one_line_before_any_work(trained, tmp_path, capsys):
+    data, out = trained
+    base = ["train", "--env", "house2", "--data", str(data), "--out", str(tmp_path),
+            "--no-progress"]
+    partial = tmp_path / "partial-data"
+    partial.mkdir()
+    shutil.copytree(data / "house2-trajectories", partial / "house2-trajectories")
+    one_line_error(capsys, ["train", "--model", "nav", "--env", "house2", "--data", str(partial),
+                            "--out", str(tmp_path)], "house2-panoramas", "pano-dataset build")
+    one_line_error(capsys, [*base, "--model", "autoencoder", "--preset", "default"],
+                   "resolution 32 cannot take 6", "32²")
+    nav = _folder(out, "pano_nav")
+    one_line_error(capsys, [*base, "--model", "goal_checker", "--preset", "tiny",
+                            "--autoencoder", str(nav)], "pano_nav model, not an autoencoder")
+    foreign = tmp_path / "act"
+    foreign.mkdir()
+    (foreign / "config.json").write_text(json.dumps({"type": "act"}))
+    one_line_error(capsys, [*base, "--model", "nav", "--preset", "tiny", "--autoencoder",
+                            str(foreign)], "unknown type 'act'")
+    one_line_error(capsys, [*base, "--model", "nav", "--preset", "tiny", "--variant", "9h"],
+                   "unknown variant '9h'", "5h8g")
+    one_line_error(capsys, [*base, "--model", "autoencoder", "--variant", "1h1g"],
+                   "--variant applies to --model nav")
+    one_line_error(capsys, [*base, "--model", "nav", "--preset", "huge"],
+                   "unknown training preset 'huge'", "tiny")
+    one_line_error(capsys, [*base, "--model", "nav", "--epochs", "0"], "--epochs")
+    one_line_error(capsys, [*base, "--model", "nav", "--split", "random"], "unknown split")
+    other = _other_resolution_autoencoder(tmp_path)
+    one_line_error(capsys, [*base, "--model", "nav", "--preset", "tiny", "--autoencoder",
+                            str(other)], "takes 64² images", "32²")
+    assert not (tmp_path / "pano").exists()
+
+
+def _other_resolution_autoencoder(tmp_path: Path) -> Path:
+    from pano_policy.policies.encoder import EncoderConfig
+    from pano_policy.policies.pano_autoencoder.modeling_pano_autoencoder import (
+        PanoAutoencoderConfig,
+        PanoAutoencoderPolicy,
+    )
+
+    folder = tmp_path / "ae64"
+    model = PanoAutoencoderPolicy(PanoAutoencoderConfig(encoder=EncoderConfig(resolution=64),
+                                                        device="cpu"))
+    model.save_pretrained(folder)
+    return folder
+
+
+def test_the_paper_split_holds_out_random_training_goal_data(trained):
+    from pano_policy.training.data import open_source
+    from pano_policy.training.samples import pair_examples, policy_examples
+
+    data, _ = trained
+    traj = open_source(data / "house2-trajectories", "trajectories")
+    pano = open_source(data / "house2-panoramas", "panoramas")
+    n_train = traj.train_episodes
+    ours = policy_examples(traj, pano, [-4, -3, -2, -1, 0], 8, False, "goal", 0)
+    assert np.all(ours.kinds[ours.train] < n_train) and np.all(ours.kinds[ours.test] >= n_train)
+    paper = policy_examples(traj, pano, [-4, -3, -2, -1, 0], 8, False, "paper", 0)
+    train_eps, test_eps = set(paper.kinds[paper.train]), set(paper.kinds[paper.test])
+    assert not train_eps & test_eps and max(train_eps | test_eps) < n_train
+    pairs = open_source(data / "house2-goal_pairs", "goal_pairs")
+    p = pair_examples(pairs, pano, "paper", 0)
+    assert len(p.test) == round(0.1 * (len(p.train) + len(p.test)))
