@@ -14,10 +14,13 @@ import numpy as np
 import torch
 
 from pano_dataset.format.features import DEPTH, RGB
+from pano_dataset.sim.simulator import PANORAMA_VIEWS
 
 MM_PER_M = 1000.0  # the loader's own factor (lerobot.datasets.depth_utils.MM_PER_METRE)
 DEPTH_UNITS = ("m", "mm")
 
+GOAL_VIEWS = PANORAMA_VIEWS
+"""Views of a goal panorama (8, 45° apart)."""
 GOAL_RGB = "observation.goal.rgb"
 """The goal panorama's RGB views at run time: (B, 8, 3, H, W) or (B, 8, H, W, 3)."""
 GOAL_DEPTH = "observation.goal.depth"
@@ -26,7 +29,8 @@ EMBEDDINGS = "observation.embeddings"
 """Precomputed autoencoder embeddings (B, frames, D): how the cached training path feeds the
 policy and the goal checker (history frames first, then the goal views)."""
 
-__all__ = ["DEPTH", "DEPTH_UNITS", "EMBEDDINGS", "GOAL_DEPTH", "GOAL_RGB", "RGB", "rgbd"]
+__all__ = ["DEPTH", "DEPTH_UNITS", "EMBEDDINGS", "GOAL_DEPTH", "GOAL_RGB", "GOAL_VIEWS", "RGB",
+           "rgbd"]
 
 
 def _tensor(x) -> torch.Tensor:

@@ -20,7 +20,8 @@ root (only its path is saved), decoded once and held in memory as uint8 RGB and 
 millimetres (5 bytes a pixel: 8 × 140 goals at 64² is 23 MB). They are added in the values the
 loader gives the dataset's own frames: RGB float32 (B, 8, 3, H, W) in [0, 1], depth float32
 (B, 8, 1, H, W) in ``depth_unit`` (the encoder's ``depth_unit``, which is
-``--dataset.depth_output_unit``: metres by default), so ``frames.rgbd`` scales both alike.
+``--dataset.depth_output_unit``: millimetres by default in lerobot 0.6.1), so ``frames.rgbd``
+scales both alike.
 
 An observation that already holds goal views (run time: the navigator hands the goal's
 pictures in) goes through untouched, so a saved pre-processor works at run time without the
@@ -32,17 +33,32 @@ from __future__ import annotations
 import json
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import torch
 from lerobot.configs.types import FeatureType, PipelineFeatureType, PolicyFeature
-from lerobot.processor import ObservationProcessorStep, ProcessorStepRegistry, TransitionKey
+from lerobot.processor import (
+    ObservationProcessorStep,
+    PolicyAction,
+    PolicyProcessorPipeline,
+    ProcessorStepRegistry,
+    TransitionKey,
+    make_default_policy_processor_steps,
+    make_policy_processor_pipelines,
+)
 
-from pano_dataset.format.features import DEPTH, GOAL_INDEX, RGB, VIEW_INDEX, decode_depth
-from pano_policy.policies.frames import DEPTH_UNITS, GOAL_DEPTH, GOAL_RGB, MM_PER_M
+from pano_dataset.format.features import (
+    DEPTH,
+    GOAL_INDEX,
+    RGB,
+    VIEW_INDEX,
+    decode_depth,
+    decode_rgb,
+)
+from pano_policy.policies.frames import DEPTH_UNITS, GOAL_DEPTH, GOAL_RGB, GOAL_VIEWS, MM_PER_M
 
 GOAL_VIEWS_STEP = "pano_goal_views"
-VIEWS = 8  # views of a goal panorama (pano_dataset.sim.simulator.PANORAMA_VIEWS)
 EPISODE_INDEX = "episode_index"
 
 __all__ = ["GOAL_VIEWS_STEP", "GoalViewsStep", "goal_table", "panoramas_root"]
@@ -109,14 +125,6 @@ def panoramas_root(root: str | Path) -> Path:
     return found
 
 
-def _decode_rgb(data: bytes) -> np.ndarray:
-    import cv2
-
-    bgr = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR)
-    if bgr is None:
-        raise ValueError("not a PNG image")
-    return bgr[..., ::-1]
-
 
 def load_panoramas(root: str | Path) -> tuple[torch.Tensor, torch.Tensor]:
     """Every goal's 8 views of a panoramas root, decoded: uint8 RGB (goals, 8, 3, H, W) and
@@ -132,14 +140,14 @@ def load_panoramas(root: str | Path) -> tuple[torch.Tensor, torch.Tensor]:
                    strict=True)
         for key, colour, dist in zip(keys, t.column(RGB).to_pylist(),
                                      t.column(DEPTH).to_pylist(), strict=True):
-            rgb[key] = _decode_rgb(colour["bytes"]).transpose(2, 0, 1)
+            rgb[key] = decode_rgb(colour["bytes"]).transpose(2, 0, 1)
             depth[key] = decode_depth(dist["bytes"])[None]
     goals = max(g for g, _ in rgb) + 1
-    missing = [(g, v) for g in range(goals) for v in range(VIEWS) if (g, v) not in rgb]
+    missing = [(g, v) for g in range(goals) for v in range(GOAL_VIEWS) if (g, v) not in rgb]
     if missing:
         raise ValueError(f"{root}: goal {missing[0][0]} lacks view {missing[0][1]}")
-    order = [(g, v) for g in range(goals) for v in range(VIEWS)]
-    shape = (goals, VIEWS)
+    order = [(g, v) for g in range(goals) for v in range(GOAL_VIEWS)]
+    shape = (goals, GOAL_VIEWS)
     colours = np.stack([rgb[k] for k in order]).reshape(*shape, *rgb[order[0]].shape)
     dists = np.stack([depth[k] for k in order]).reshape(*shape, *depth[order[0]].shape)
     return torch.from_numpy(np.ascontiguousarray(colours)), torch.from_numpy(dists)
@@ -153,7 +161,7 @@ class GoalViewsStep(ObservationProcessorStep):
 
     panoramas_root: str | None = None
     """The ``<env>-panoramas`` root the goal views are read from, on first use."""
-    depth_unit: str = "m"
+    depth_unit: str = "mm"
     """Unit of the float depth added: the encoder's ``depth_unit`` (the loader's
     ``--dataset.depth_output_unit``)."""
     goal_index: torch.Tensor | None = field(default=None, repr=False)
@@ -167,7 +175,7 @@ class GoalViewsStep(ObservationProcessorStep):
                              f"got {self.depth_unit!r}")
 
     @classmethod
-    def from_dataset(cls, root: str | Path | None, depth_unit: str = "m") -> GoalViewsStep:
+    def from_dataset(cls, root: str | Path | None, depth_unit: str = "mm") -> GoalViewsStep:
         """The step of a trajectories or goal-pairs root: its goal table and the panoramas
         root beside it. Without a root (no dataset at hand), a step that only passes goal
         views through."""
@@ -229,6 +237,27 @@ class GoalViewsStep(ObservationProcessorStep):
         obs = features.get(PipelineFeatureType.OBSERVATION, {})
         if RGB in obs and GOAL_RGB not in obs:
             side = tuple(obs[RGB].shape[-2:])
-            obs[GOAL_RGB] = PolicyFeature(FeatureType.VISUAL, (VIEWS, 3, *side))
-            obs[GOAL_DEPTH] = PolicyFeature(FeatureType.VISUAL, (VIEWS, 1, *side))
+            obs[GOAL_RGB] = PolicyFeature(FeatureType.VISUAL, (GOAL_VIEWS, 3, *side))
+            obs[GOAL_DEPTH] = PolicyFeature(FeatureType.VISUAL, (GOAL_VIEWS, 1, *side))
         return features
+
+
+def goal_view_processors(config, dataset_stats: dict | None = None, dataset_meta: Any = None
+                         ) -> tuple[PolicyProcessorPipeline[dict[str, Any], dict[str, Any]],
+                                    PolicyProcessorPipeline[PolicyAction, PolicyAction]]:
+    """The processors of a model that needs the goal views (``pano_nav``,
+    ``pano_goal_checker``): rename -> batch -> goal views -> device -> (identity) normalise;
+    and back to the CPU.
+
+    The goal views come from the dataset ``dataset_meta`` is of, else ``config.dataset_root``
+    (``lerobot-train`` hands a plugin's factory no dataset — lerobot 0.6's
+    ``make_reward_pre_post_processors`` passes only ``dataset_stats`` — but the model, made
+    first, records its dataset's root there); with neither, the step only passes goal views
+    through."""
+    root = dataset_meta.root if dataset_meta is not None else config.dataset_root
+    s = make_default_policy_processor_steps(config, dataset_stats,
+                                            normalizer_device=config.device)
+    goal = GoalViewsStep.from_dataset(root, depth_unit=config.encoder.depth_unit)
+    return make_policy_processor_pipelines(
+        input_steps=[s.rename_observations, s.add_batch_dim, goal, s.to_device, s.normalize],
+        output_steps=[s.unnormalize, s.to_cpu])

@@ -366,6 +366,18 @@ class EmbeddingTask(Task):
     def record(self) -> dict:
         return {**super().record(), "autoencoder_sha256": self.autoencoder_sha256}
 
+    def config_dict(self) -> dict:
+        from draccus import encode
+
+        return encode(self.config)
+
+    @property
+    def tables(self) -> tuple[np.ndarray, np.ndarray]:
+        """The embeddings of the examples' frames (``kinds[0]``) and of the goal views."""
+        if not hasattr(self, "_tables"):
+            self._tables = (self.embeddings(self.kinds[0]), self.embeddings("panoramas"))
+        return self._tables
+
     def embeddings(self, kind: str) -> np.ndarray:
         return cache.embeddings(self.sources[kind], self.autoencoder.encoder,
                                 self.autoencoder_sha256, self.request.progress)
@@ -421,12 +433,6 @@ class NavTask(EmbeddingTask):
                                         self.config.offsets, self.config.goal_views,
                                         self.config.predict_done, request.split, request.seed)
 
-    @property
-    def tables(self):
-        if not hasattr(self, "_tables"):
-            self._tables = (self.embeddings("trajectories"), self.embeddings("panoramas"))
-        return self._tables
-
     def name(self) -> str:
         from pano_policy.policies.pano_nav.configuration_pano_nav import DEFAULT_VARIANT
 
@@ -441,11 +447,6 @@ class NavTask(EmbeddingTask):
             self.variant, encoder=self.autoencoder.config.encoder, device="cpu",
             learning_rate=self.schedule.learning_rate,
             autoencoder_sha256=self.autoencoder_sha256)
-
-    def config_dict(self) -> dict:
-        from draccus import encode
-
-        return encode(self.config)
 
     def new_model(self):
         from pano_policy.policies.pano_nav.modeling_pano_nav import PanoNavPolicy
@@ -504,17 +505,6 @@ class GoalCheckerTask(EmbeddingTask):
             autoencoder_sha256=self.autoencoder_sha256)
         self.examples = pair_examples(self.sources["goal_pairs"], self.sources["panoramas"],
                                       request.split, request.seed)
-
-    @property
-    def tables(self):
-        if not hasattr(self, "_tables"):
-            self._tables = (self.embeddings("goal_pairs"), self.embeddings("panoramas"))
-        return self._tables
-
-    def config_dict(self) -> dict:
-        from draccus import encode
-
-        return encode(self.config)
 
     def new_model(self):
         from pano_policy.policies.pano_goal_checker.modeling_pano_goal_checker import (

@@ -19,7 +19,7 @@ import numpy as np
 from pano_dataset.errors import PanoError
 from pano_dataset.format.features import ACTION, GOAL_INDEX, PAIR_KIND, REWARD, VIEW_INDEX
 from pano_dataset.sim.actions import ACTION_NAMES
-from pano_dataset.sim.simulator import PANORAMA_VIEWS
+from pano_policy.policies.frames import GOAL_VIEWS
 from pano_policy.training.data import Source
 
 SPLITS = ("goal", "paper")
@@ -56,10 +56,10 @@ def goal_view_rows(panoramas: Source) -> np.ndarray:
     """(goals, 8) row of each goal's view ``k`` in the panoramas root."""
     goal = panoramas.column(GOAL_INDEX).astype(np.int64)
     view = panoramas.column(VIEW_INDEX).astype(np.int64)
-    rows = np.full((goal.max() + 1, PANORAMA_VIEWS), -1, np.int64)
+    rows = np.full((goal.max() + 1, GOAL_VIEWS), -1, np.int64)
     rows[goal, view] = np.arange(len(goal))
     if (rows < 0).any():
-        raise PanoError(f"{panoramas.root}: a goal lacks some of its {PANORAMA_VIEWS} views")
+        raise PanoError(f"{panoramas.root}: a goal lacks some of its {GOAL_VIEWS} views")
     return rows
 
 

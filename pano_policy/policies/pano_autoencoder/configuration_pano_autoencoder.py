@@ -5,16 +5,15 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from lerobot.configs.policies import PreTrainedConfig
-from lerobot.configs.types import FeatureType, NormalizationMode
-from lerobot.optim.optimizers import AdamConfig
+from lerobot.configs.types import NormalizationMode
 
+from pano_policy.policies.configs import RGBDConfig
 from pano_policy.policies.encoder import EncoderConfig
-from pano_policy.policies.frames import DEPTH, RGB
 
 
 @PreTrainedConfig.register_subclass("pano_autoencoder")
 @dataclass
-class PanoAutoencoderConfig(PreTrainedConfig):
+class PanoAutoencoderConfig(RGBDConfig, PreTrainedConfig):
     """6 stride-2 conv layers (BatchNorm, ReLU) and 6 transposed-conv layers (BatchNorm before
     each), trained with Adam on the MSE of the RGBD reconstruction."""
 
@@ -31,31 +30,3 @@ class PanoAutoencoderConfig(PreTrainedConfig):
     def __post_init__(self) -> None:
         super().__post_init__()
         self.encoder.check()
-
-    @property
-    def observation_delta_indices(self) -> None:
-        return None
-
-    @property
-    def action_delta_indices(self) -> None:
-        return None
-
-    @property
-    def reward_delta_indices(self) -> None:
-        return None
-
-    def get_optimizer_preset(self) -> AdamConfig:
-        return AdamConfig(lr=self.learning_rate, weight_decay=0.0)
-
-    def get_scheduler_preset(self) -> None:
-        return None
-
-    def validate_features(self) -> None:
-        visual = {k for k, f in self.input_features.items() if f.type is FeatureType.VISUAL}
-        missing = [k for k in (RGB, DEPTH) if k not in visual]
-        if missing:
-            raise ValueError(f"pano_autoencoder needs the image features {missing}")
-        side = self.input_features[RGB].shape[-1]
-        if side != self.encoder.resolution:
-            raise ValueError(f"pano_autoencoder: the images are {side}² but "
-                             f"--policy.encoder.resolution is {self.encoder.resolution}")

@@ -12,8 +12,6 @@ from lerobot.optim.optimizers import AdamConfig
 from pano_policy.policies.encoder import EncoderConfig
 from pano_policy.policies.frames import DEPTH, RGB
 
-GOAL_VIEWS = 8
-
 
 @RewardModelConfig.register_subclass("pano_goal_checker")
 @dataclass

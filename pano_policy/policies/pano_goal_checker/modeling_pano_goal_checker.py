@@ -8,19 +8,14 @@ from lerobot.rewards.pretrained import PreTrainedRewardModel
 from torch import nn
 
 from pano_dataset.format.features import REWARD
-from pano_policy.policies.encoder import Encoder
-from pano_policy.policies.frames import DEPTH, EMBEDDINGS, GOAL_DEPTH, GOAL_RGB, RGB
-from pano_policy.policies.pano_autoencoder.modeling_pano_autoencoder import (
-    adopt_loader_depth_unit,
-    encoder_weights,
-)
+from pano_policy.policies.embedding import FrozenEncoderModel
+from pano_policy.policies.frames import DEPTH, EMBEDDINGS, GOAL_DEPTH, GOAL_RGB, GOAL_VIEWS, RGB
 from pano_policy.policies.pano_goal_checker.configuration_pano_goal_checker import (
-    GOAL_VIEWS,
     PanoGoalCheckerConfig,
 )
 
 
-class PanoGoalCheckerRewardModel(PreTrainedRewardModel):
+class PanoGoalCheckerRewardModel(FrozenEncoderModel, PreTrainedRewardModel):
     """Dual branch: goal views (8, D) -> Conv1d (kernel = stride = 4) -> D/4, concatenated with
     the current embedding (D) -> BatchNorm -> MLP with ``hidden_dim`` units -> 2 logits; the
     reward is P(at the goal). Trained on the goal pairs' ``next.reward`` with cross-entropy.
@@ -33,8 +28,7 @@ class PanoGoalCheckerRewardModel(PreTrainedRewardModel):
         super().__init__(config)
         self.config = config
         d = config.encoder.embedding_dim
-        self.encoder = Encoder(config.encoder)
-        self.encoder.requires_grad_(False)
+        self.init_encoder(config, kwargs.get("dataset_meta"))
         c = config.goal_channels
         self.goal_branch = nn.Sequential(
             nn.Conv1d(GOAL_VIEWS, c, 4, stride=4), nn.BatchNorm1d(c), nn.ReLU(inplace=True),
@@ -43,35 +37,9 @@ class PanoGoalCheckerRewardModel(PreTrainedRewardModel):
         self.mlp = nn.Sequential(
             nn.BatchNorm1d(fused), nn.Dropout(config.dropout), nn.Linear(fused, config.hidden_dim),
             nn.ReLU(inplace=True), nn.Linear(config.hidden_dim, 2))
-        self.record_dataset(kwargs.get("dataset_meta"))
-        self.load_autoencoder()
 
     def get_optim_params(self):
         return [p for n, p in self.named_parameters() if not n.startswith("encoder.")]
-
-    def train(self, mode: bool = True):
-        """The encoder stays in eval mode: it is the trained autoencoder's, frozen."""
-        super().train(mode)
-        self.encoder.eval()
-        return self
-
-    def record_dataset(self, dataset_meta) -> None:
-        """Note the training dataset's root in the config (``dataset_root``): the processors,
-        made after the model by ``lerobot-train``, read the goal views through it; and read
-        float depth in the unit its loader gives (``adopt_loader_depth_unit``)."""
-        if dataset_meta is not None and getattr(dataset_meta, "root", None) is not None:
-            self.config.dataset_root = str(dataset_meta.root)
-        adopt_loader_depth_unit(self.config.encoder, dataset_meta)
-
-    def load_autoencoder(self) -> None:
-        """Start the frozen encoder from ``config.autoencoder_path`` (its ``encoder.*``
-        weights) and record that folder's hash; nothing to do without a path, or once a hash
-        is recorded (a saved checker's own weights hold its encoder)."""
-        if self.config.autoencoder_path is None or self.config.autoencoder_sha256 is not None:
-            return
-        state, sha = encoder_weights(self.config.autoencoder_path, self.config.encoder)
-        self.encoder.load_state_dict(state)
-        self.config.autoencoder_sha256 = sha
 
     def embeddings(self, batch: dict) -> torch.Tensor:
         """(B, 1 + 8, D): the current frame's embedding, then the goal views'."""

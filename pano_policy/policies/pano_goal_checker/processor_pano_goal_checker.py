@@ -1,21 +1,16 @@
-"""Processors of the goal checker: LeRobot's default scaffold with IDENTITY normalisation, and
-the goal panorama's views joined in for ``lerobot-train`` (``goal_views``: a batch of the goal
-pairs holds no goal views; at run time the observation brings them and the step passes it
-through)."""
+"""Processors of the goal checker: LeRobot's default scaffold with IDENTITY normalisation
+(the frames are scaled inside the model by fixed ranges), and the goal panorama's views joined
+in for ``lerobot-train`` (``goal_views``: at run time the observation brings them and the step
+passes it through)."""
 
 from __future__ import annotations
 
 from typing import Any
 
 import torch
-from lerobot.processor import (
-    PolicyAction,
-    PolicyProcessorPipeline,
-    make_default_policy_processor_steps,
-    make_policy_processor_pipelines,
-)
+from lerobot.processor import PolicyAction, PolicyProcessorPipeline
 
-from pano_policy.policies.goal_views import GoalViewsStep
+from pano_policy.policies.goal_views import goal_view_processors
 from pano_policy.policies.pano_goal_checker.configuration_pano_goal_checker import (
     PanoGoalCheckerConfig,
 )
@@ -27,16 +22,5 @@ def make_pano_goal_checker_pre_post_processors(
     dataset_meta: Any | None = None,
 ) -> tuple[PolicyProcessorPipeline[dict[str, Any], dict[str, Any]],
            PolicyProcessorPipeline[PolicyAction, PolicyAction]]:
-    """Rename -> batch -> goal views -> device -> (identity) normalise; and back to the CPU.
-
-    The goal views come from the dataset ``dataset_meta`` is of, else ``config.dataset_root``
-    (lerobot 0.6's ``make_reward_pre_post_processors`` hands a plugin only ``dataset_stats``:
-    the reward model, made first, records its dataset's root there); with neither, the step
-    only passes goal views through."""
-    root = dataset_meta.root if dataset_meta is not None else config.dataset_root
-    s = make_default_policy_processor_steps(config, dataset_stats,
-                                            normalizer_device=config.device)
-    goal = GoalViewsStep.from_dataset(root, depth_unit=config.encoder.depth_unit)
-    return make_policy_processor_pipelines(
-        input_steps=[s.rename_observations, s.add_batch_dim, goal, s.to_device, s.normalize],
-        output_steps=[s.unnormalize, s.to_cpu])
+    """See ``goal_views.goal_view_processors``."""
+    return goal_view_processors(config, dataset_stats, dataset_meta)

@@ -5,11 +5,10 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from lerobot.configs.policies import PreTrainedConfig
-from lerobot.configs.types import FeatureType, NormalizationMode
-from lerobot.optim.optimizers import AdamConfig
+from lerobot.configs.types import NormalizationMode
 
+from pano_policy.policies.configs import RGBDConfig
 from pano_policy.policies.encoder import EncoderConfig
-from pano_policy.policies.frames import DEPTH, RGB
 
 HEADS = ("mlp", "conv", "lstm")
 
@@ -30,7 +29,7 @@ DEFAULT_VARIANT = "5h8g"
 
 @PreTrainedConfig.register_subclass("pano_nav")
 @dataclass
-class PanoNavConfig(PreTrainedConfig):
+class PanoNavConfig(RGBDConfig, PreTrainedConfig):
     """Embeddings of the last frames and of the goal panorama -> forward / left / right."""
 
     encoder: EncoderConfig = field(default_factory=EncoderConfig)
@@ -114,23 +113,3 @@ class PanoNavConfig(PreTrainedConfig):
     @property
     def observation_delta_indices(self) -> list[int]:
         return self.offsets
-
-    @property
-    def action_delta_indices(self) -> None:
-        return None
-
-    @property
-    def reward_delta_indices(self) -> None:
-        return None
-
-    def get_optimizer_preset(self) -> AdamConfig:
-        return AdamConfig(lr=self.learning_rate, weight_decay=0.0)
-
-    def get_scheduler_preset(self) -> None:
-        return None
-
-    def validate_features(self) -> None:
-        visual = {k for k, f in self.input_features.items() if f.type is FeatureType.VISUAL}
-        missing = [k for k in (RGB, DEPTH) if k not in visual]
-        if missing:
-            raise ValueError(f"pano_nav needs the image features {missing}")

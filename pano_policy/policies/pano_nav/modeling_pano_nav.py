@@ -12,12 +12,8 @@ from torch import nn
 
 from pano_dataset.format.features import ACTION
 from pano_dataset.sim.actions import ACTION_NAMES
-from pano_policy.policies.encoder import Encoder
+from pano_policy.policies.embedding import FrozenEncoderModel
 from pano_policy.policies.frames import DEPTH, EMBEDDINGS, GOAL_DEPTH, GOAL_RGB, RGB
-from pano_policy.policies.pano_autoencoder.modeling_pano_autoencoder import (
-    adopt_loader_depth_unit,
-    encoder_weights,
-)
 from pano_policy.policies.pano_nav.configuration_pano_nav import PanoNavConfig
 
 STOP = ACTION_NAMES.index("stop")
@@ -96,7 +92,7 @@ class LSTMHead(nn.Module):
         return self.fc(torch.cat([h[-1], emb[:, self.history :].flatten(1)], dim=1))
 
 
-class PanoNavPolicy(PreTrainedPolicy):
+class PanoNavPolicy(FrozenEncoderModel, PreTrainedPolicy):
     """The paper's policy model with its encoder inside: ``select_action`` takes raw frames
     (the current RGBD view and the 8 goal views) and keeps the frame history itself."""
 
@@ -106,39 +102,12 @@ class PanoNavPolicy(PreTrainedPolicy):
     def __init__(self, config: PanoNavConfig, **kwargs):
         super().__init__(config)
         self.config = config
-        self.encoder = Encoder(config.encoder)
-        self.encoder.requires_grad_(False)
+        self.init_encoder(config, kwargs.get("dataset_meta"))
         self.head = HEADS[config.head](config)
         self.reset()
-        self.record_dataset(kwargs.get("dataset_meta"))
-        self.load_autoencoder()
 
     def get_optim_params(self):
         return self.head.parameters()
-
-    def train(self, mode: bool = True):
-        """The encoder stays in eval mode: it is the trained autoencoder's, frozen."""
-        super().train(mode)
-        self.encoder.eval()
-        return self
-
-    def record_dataset(self, dataset_meta) -> None:
-        """Note the training dataset's root in the config (``dataset_root``): the processors,
-        made after the model by ``lerobot-train``, read the goal views through it; and read
-        float depth in the unit its loader gives (``adopt_loader_depth_unit``)."""
-        if dataset_meta is not None and getattr(dataset_meta, "root", None) is not None:
-            self.config.dataset_root = str(dataset_meta.root)
-        adopt_loader_depth_unit(self.config.encoder, dataset_meta)
-
-    def load_autoencoder(self) -> None:
-        """Start the frozen encoder from ``config.autoencoder_path`` (its ``encoder.*``
-        weights) and record that folder's hash; nothing to do without a path, or once a hash
-        is recorded (a saved policy's own weights hold its encoder)."""
-        if self.config.autoencoder_path is None or self.config.autoencoder_sha256 is not None:
-            return
-        state, sha = encoder_weights(self.config.autoencoder_path, self.config.encoder)
-        self.encoder.load_state_dict(state)
-        self.config.autoencoder_sha256 = sha
 
     def reset(self) -> None:
         """Forget the frame history and the goal: call it at the start of every episode."""
