@@ -217,3 +217,19 @@ def test_the_paper_split_holds_out_random_training_goal_data(trained):
     pairs = open_source(data / "house2-goal_pairs", "goal_pairs")
     p = pair_examples(pairs, pano, "paper", 0)
     assert len(p.test) == round(0.1 * (len(p.train) + len(p.test)))
+
+
+def test_background_keeps_order_and_raises_the_producers_error():
+    from pano_policy.training.data import background
+
+    assert list(background(iter(range(50)), ahead=3)) == list(range(50))
+
+    def broken():
+        yield 1
+        raise OSError("disk gone")
+
+    got = []
+    with pytest.raises(OSError, match="disk gone"):
+        for item in background(broken()):
+            got.append(item)
+    assert got == [1]

@@ -21,7 +21,7 @@ from pano_dataset.errors import PanoError
 from pano_dataset.hashing import json_sha256
 from pano_dataset.paths import cache_dir
 from pano_policy.policies.encoder import Encoder
-from pano_policy.training.data import Source
+from pano_policy.training.data import Source, background
 
 CACHE_FORMAT = 1
 DTYPE = np.float16  # half the disk and page cache of float32; the heads train in float32
@@ -38,7 +38,8 @@ def cache_folder(autoencoder_sha256: str, source: Source) -> Path:
 
 def embeddings(source: Source, encoder: Encoder, autoencoder_sha256: str,
                progress: bool = True) -> np.ndarray:
-    """(frames, D) float16 embeddings of ``source`` by ``encoder``, memory-mapped."""
+    """(frames, D) float16 embeddings of ``source`` by ``encoder``, memory-mapped (privately:
+    the file is never written through it)."""
     folder = cache_folder(autoencoder_sha256, source)
     if not (folder / "meta.json").is_file():
         _encode_into(source, encoder, autoencoder_sha256, folder, progress)
@@ -49,7 +50,7 @@ def _read(folder: Path, source: Source, autoencoder_sha256: str, dim: int) -> np
     path = folder / "embeddings.npy"
     try:
         meta = json.loads((folder / "meta.json").read_text())
-        values = np.load(path, mmap_mode="r")
+        values = np.load(path, mmap_mode="c")  # copy-on-write: torch takes it, nothing writes
     except (OSError, ValueError) as exc:
         raise PanoError(f"{path}: unreadable embedding cache ({exc}); delete {folder}") from exc
     expected = {"autoencoder_sha256": autoencoder_sha256,
@@ -76,7 +77,7 @@ def _encode_into(source: Source, encoder: Encoder, autoencoder_sha256: str, fold
     at = 0
     with tqdm(total=source.frames, desc=f"embed {source.root.name}", unit="frame",
               disable=not progress, leave=False) as bar:
-        for rgb, depth in source.images():
+        for rgb, depth in background(source.images()):
             out[at:at + len(rgb)] = encoder.embed(rgb, depth).cpu().numpy().astype(DTYPE)
             at += len(rgb)
             bar.update(len(rgb))

@@ -9,8 +9,10 @@ Training reads pano's roots through their parquet files (Arrow), not item by ite
 from __future__ import annotations
 
 import json
+import queue
 import shutil
-from collections.abc import Iterator
+import threading
+from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -106,6 +108,27 @@ class Source:
                 depth = batch.column(DEPTH).field("bytes").to_pylist()
                 yield (np.stack([decode_rgb(b) for b in rgb]),
                        np.stack([decode_depth(b) for b in depth]))
+
+
+def background(items: Iterable, ahead: int = 2) -> Iterator:
+    """``items`` produced by a thread, up to ``ahead`` in advance: PNG decoding (which frees
+    the GIL) overlaps the consumer's encoding. An error in the thread is raised here."""
+    box: queue.Queue = queue.Queue(maxsize=ahead)
+    done = object()
+
+    def produce() -> None:
+        try:
+            for item in items:
+                box.put(item)
+        except BaseException as exc:  # handed to the consumer
+            box.put(exc)
+        box.put(done)
+
+    threading.Thread(target=produce, daemon=True).start()
+    while (item := box.get()) is not done:
+        if isinstance(item, BaseException):
+            raise item
+        yield item
 
 
 def open_source(root: Path, kind: str) -> Source:

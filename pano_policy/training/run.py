@@ -372,10 +372,12 @@ class EmbeddingTask(Task):
         return encode(self.config)
 
     @property
-    def tables(self) -> tuple[np.ndarray, np.ndarray]:
-        """The embeddings of the examples' frames (``kinds[0]``) and of the goal views."""
+    def tables(self) -> tuple[torch.Tensor, torch.Tensor]:
+        """The embeddings of the examples' frames (``kinds[0]``) and of the goal views, as
+        tensors over the memory-mapped caches."""
         if not hasattr(self, "_tables"):
-            self._tables = (self.embeddings(self.kinds[0]), self.embeddings("panoramas"))
+            self._tables = tuple(torch.from_numpy(self.embeddings(kind))
+                                 for kind in (self.kinds[0], "panoramas"))
         return self._tables
 
     def embeddings(self, kind: str) -> np.ndarray:
@@ -393,12 +395,15 @@ class EmbeddingTask(Task):
     def steps(self) -> int:
         return -(-len(self.examples.train) // self.schedule.batch_size)
 
-    def inputs(self, rows: np.ndarray) -> torch.Tensor:
-        return torch.from_numpy(self.examples.gather(rows, *self.tables))
+    roll_goals = True
+    """Train on panoramas rolled to a random first view (``Examples.gather``)."""
+
+    def inputs(self, rows: np.ndarray, roll: np.random.Generator | None = None) -> torch.Tensor:
+        return self.examples.gather(rows, *self.tables, roll=roll)
 
     def train_batches(self, rng, rank, world):
         for rows in batches(self.examples.train, self.schedule.batch_size, rng, rank, world):
-            yield self.batch(rows)
+            yield self.batch(rows, rng if self.roll_goals else None)
 
     def predict(self, model, rows: np.ndarray) -> tuple[float, np.ndarray]:
         """Test loss (mean) and the softmax outputs of the examples ``rows``."""
@@ -457,9 +462,9 @@ class NavTask(EmbeddingTask):
     def classes(self) -> list[str]:
         return ACTION_NAMES[: self.config.outputs]
 
-    def batch(self, rows: np.ndarray) -> dict:
+    def batch(self, rows: np.ndarray, roll: np.random.Generator | None = None) -> dict:
         onehot = np.eye(len(ACTION_NAMES), dtype=np.float32)[self.examples.labels[rows]]
-        return {EMBEDDINGS: self.inputs(rows), ACTION: torch.from_numpy(onehot)}
+        return {EMBEDDINGS: self.inputs(rows, roll), ACTION: torch.from_numpy(onehot)}
 
     def evaluate(self, model) -> dict:
         loss, probs = self.predict(model, self.examples.test)
@@ -513,9 +518,9 @@ class GoalCheckerTask(EmbeddingTask):
 
         return PanoGoalCheckerRewardModel(self.config)
 
-    def batch(self, rows: np.ndarray) -> dict:
+    def batch(self, rows: np.ndarray, roll: np.random.Generator | None = None) -> dict:
         reward = self.examples.labels[rows].astype(np.float32)[:, None]
-        return {EMBEDDINGS: self.inputs(rows), REWARD: torch.from_numpy(reward)}
+        return {EMBEDDINGS: self.inputs(rows, roll), REWARD: torch.from_numpy(reward)}
 
     def evaluate(self, model) -> dict:
         loss, probs = self.predict(model, self.examples.test)

@@ -15,6 +15,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import torch
 
 from pano_dataset.errors import PanoError
 from pano_dataset.format.features import ACTION, GOAL_INDEX, PAIR_KIND, REWARD, VIEW_INDEX
@@ -35,7 +36,9 @@ class Examples:
     """(N, F) rows of the frames' embeddings (policy: the history, oldest first; goal checker:
     the pair's current view, F = 1)."""
     goals: np.ndarray
-    """(N, G) rows of the goal views' embeddings in the panoramas root, view order."""
+    """(N, 8) rows of the goal views' embeddings in the panoramas root, view order."""
+    views: int
+    """Goal views an example uses: the first ``views`` of ``goals`` (8, or 1 for "1G")."""
     labels: np.ndarray
     """(N,) class: the expert's action (forward, left, right, stop) or at-goal (1) / not (0)."""
     kinds: np.ndarray
@@ -45,11 +48,23 @@ class Examples:
     test: np.ndarray
     """Example indices of the test split (where the best epoch is chosen and metrics told)."""
 
-    def gather(self, which: np.ndarray, frame_emb: np.ndarray, goal_emb: np.ndarray) -> np.ndarray:
-        """(len(which), F + G, D) float32 embeddings of the chosen examples."""
-        frames = frame_emb[self.frames[which].ravel()].reshape(len(which), self.frames.shape[1], -1)
-        goals = goal_emb[self.goals[which].ravel()].reshape(len(which), self.goals.shape[1], -1)
-        return np.concatenate([frames, goals], axis=1).astype(np.float32)
+    def gather(self, which: np.ndarray, frame_emb: torch.Tensor, goal_emb: torch.Tensor,
+               roll: np.random.Generator | None = None) -> torch.Tensor:
+        """(len(which), F + views, D) float32 embeddings of the chosen examples. With ``roll``,
+        each example's panorama starts at a random view (kept in order): view 0's heading is
+        drawn at random per goal, so which view comes first carries no meaning and the label
+        stays true. ``index_select`` on the memory-mapped tables: about 5x faster than numpy's
+        fancy indexing here."""
+        n, goals = len(which), self.goals[which]
+        if roll is not None:
+            views = goals.shape[1]
+            start = roll.integers(0, views, n)[:, None]
+            goals = np.take_along_axis(goals, (np.arange(views)[None] + start) % views, axis=1)
+        goals = goals[:, : self.views]
+        frames = torch.index_select(frame_emb, 0, torch.from_numpy(self.frames[which].ravel()))
+        goal = torch.index_select(goal_emb, 0, torch.from_numpy(goals.ravel()))
+        return torch.cat([frames.view(n, self.frames.shape[1], -1),
+                          goal.view(n, self.views, -1)], dim=1).float()
 
 
 def goal_view_rows(panoramas: Source) -> np.ndarray:
@@ -94,12 +109,12 @@ def policy_examples(trajectories: Source, panoramas: Source, offsets: list[int],
     history = np.maximum(index[:, None] + np.asarray(offsets)[None], first[:, None])
     labels = trajectories.vectors(ACTION).argmax(1).astype(np.int64)
     goal = trajectories.column(GOAL_INDEX).astype(np.int64)
-    goals = goal_view_rows(panoramas)[goal][:, :goal_views]
+    goals = goal_view_rows(panoramas)[goal]
     keep = np.ones(len(labels), bool) if with_stop else labels != STOP
     history, goals, labels, episode = history[keep], goals[keep], labels[keep], episode[keep]
     train, test = _split(episode, trajectories.train_episodes, split,
                          PAPER_TEST_FRACTION["trajectories"], seed, by_episode=True)
-    return Examples(history, goals, labels, episode, train, test)
+    return Examples(history, goals, goal_views, labels, episode, train, test)
 
 
 def pair_examples(pairs: Source, panoramas: Source, split: str, seed: int) -> Examples:
@@ -110,5 +125,5 @@ def pair_examples(pairs: Source, panoramas: Source, split: str, seed: int) -> Ex
     episode = pairs.column("episode_index").astype(np.int64)
     train, test = _split(episode, pairs.train_episodes, split,
                          PAPER_TEST_FRACTION["goal_pairs"], seed, by_episode=False)
-    return Examples(np.arange(len(goal))[:, None], goal_view_rows(panoramas)[goal], labels, kinds,
-                    train, test)
+    return Examples(np.arange(len(goal))[:, None], goal_view_rows(panoramas)[goal], GOAL_VIEWS,
+                    labels, kinds, train, test)
