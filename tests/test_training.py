@@ -68,7 +68,7 @@ def test_all_trains_the_three_models_into_self_contained_folders(trained):
 
 
 def _ae_sha(out):
-    from pano_policy.training.run import model_sha256
+    from pano_policy.policies.loading import model_sha256
 
     return model_sha256(_folder(out, "pano_autoencoder"))
 
@@ -167,7 +167,7 @@ def test_bad_input_is_one_line_before_any_work(trained, tmp_path, capsys):
                    "resolution 32 cannot take 6", "32²")
     nav = _folder(out, "pano_nav")
     one_line_error(capsys, [*base, "--model", "goal_checker", "--preset", "tiny",
-                            "--autoencoder", str(nav)], "pano_nav model, not an autoencoder")
+                            "--autoencoder", str(nav)], "a pano_nav model", "not an autoencoder")
     foreign = tmp_path / "act"
     foreign.mkdir()
     (foreign / "config.json").write_text(json.dumps({"type": "act"}))
@@ -233,3 +233,17 @@ def test_background_keeps_order_and_raises_the_producers_error():
         for item in background(broken()):
             got.append(item)
     assert got == [1]
+
+
+def test_a_model_loads_only_as_what_it_is_and_with_its_autoencoder(trained):
+    from pano_dataset.errors import PanoError
+    from pano_policy.policies.loading import load_model
+
+    _, out = trained
+    nav, checker = _folder(out, "pano_nav"), _folder(out, "pano_goal_checker")
+    with pytest.raises(PanoError, match="a pano_nav model .*not a goal checker"):
+        load_model(nav, "pano_goal_checker")
+    with pytest.raises(PanoError, match="trained on the autoencoder"):
+        load_model(checker, "pano_goal_checker", autoencoder_sha256="0" * 64)
+    model = load_model(checker, "pano_goal_checker", autoencoder_sha256=_ae_sha(out))
+    assert model.config.autoencoder_sha256 == _ae_sha(out) and not model.training

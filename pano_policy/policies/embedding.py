@@ -13,6 +13,7 @@ from torch import nn
 
 from pano_policy.policies.encoder import Encoder, EncoderConfig
 from pano_policy.policies.frames import DEPTH
+from pano_policy.policies.loading import model_sha256
 
 AUTOENCODER = "pano_autoencoder"
 ENCODER_PREFIX = "encoder."
@@ -47,8 +48,6 @@ def encoder_weights(folder: str | Path, expected: EncoderConfig) -> tuple[dict, 
     not shaped and scaled as ``expected`` (``depth_unit``, the loader's unit, may differ)."""
     from safetensors.torch import load_file
 
-    from pano_dataset.hashing import files_sha256
-
     folder = Path(folder)
     files = [folder / "config.json", folder / "model.safetensors"]
     config = json.loads(files[0].read_text())
@@ -63,7 +62,7 @@ def encoder_weights(folder: str | Path, expected: EncoderConfig) -> tuple[dict, 
              if k.startswith(ENCODER_PREFIX)}
     if not state:
         raise ValueError(f"{folder}/model.safetensors holds no {ENCODER_PREFIX}* weights")
-    return state, files_sha256(files, folder)[0]
+    return state, model_sha256(folder)
 
 
 class FrozenEncoderModel(nn.Module):

@@ -22,11 +22,12 @@ import torch
 
 from pano_dataset.errors import PanoError
 from pano_dataset.format.features import ACTION, DEPTH, REWARD, RGB
-from pano_dataset.hashing import files_sha256, json_sha256
+from pano_dataset.hashing import json_sha256
 from pano_dataset.paths import cache_dir
 from pano_dataset.sim.actions import ACTION_NAMES
 from pano_policy.policies.encoder import EncoderConfig
 from pano_policy.policies.frames import EMBEDDINGS
+from pano_policy.policies.loading import load_model, model_sha256
 from pano_policy.training import cache, figures, metrics
 from pano_policy.training.data import decoded, find_sources
 from pano_policy.training.loop import Schedule, Trainer, accelerator_for, batches
@@ -105,37 +106,9 @@ def register_task(cls):
     return cls
 
 
-def model_sha256(folder: Path) -> str:
-    """A model's identity: the hash of its config and weights."""
-    return files_sha256([folder / "config.json", folder / "model.safetensors"], folder)[0]
-
-
-def read_model_type(folder: Path) -> str:
-    """The ``type`` in a model folder's config.json; a clear error for anything else."""
-    path = folder / "config.json"
-    try:
-        kind = json.loads(path.read_text()).get("type")
-    except (OSError, ValueError) as exc:
-        raise PanoError(f"{path}: not a model folder's config ({exc})") from exc
-    known = ("pano_autoencoder", "pano_nav", "pano_goal_checker")
-    if kind not in known:
-        raise PanoError(f"{folder}: a model of unknown type {kind!r} (pano trains "
-                        f"{', '.join(known)})")
-    return kind
-
-
 def load_autoencoder(folder: Path):
     """The trained autoencoder in ``folder`` (type checked) and its hash."""
-    from pano_policy.policies.pano_autoencoder.modeling_pano_autoencoder import (
-        PanoAutoencoderPolicy,
-    )
-
-    kind = read_model_type(folder)
-    if kind != "pano_autoencoder":
-        raise PanoError(f"{folder}: a {kind} model, not an autoencoder")
-    model = PanoAutoencoderPolicy.from_pretrained(folder)
-    model.config.device = "cpu"
-    return model.to("cpu").eval(), model_sha256(folder)
+    return load_model(folder, "pano_autoencoder"), model_sha256(folder)
 
 
 class Task:
