@@ -2,6 +2,7 @@
 embedding cache's encoding rate beside the encoder's raw forward rate.
 
     python pipelines/bench_train.py --env house1 [--data DIR] [--models DIR] [--batches 40]
+                                    [--preset default]
 
 Needs the datasets and a trained ``<env>-pano_autoencoder`` under ``--models`` (the policy's
 and goal checker's batches are its cached embeddings). In one process, with torch's thread
@@ -90,6 +91,7 @@ def main() -> None:
     ap.add_argument("--data", type=Path, default=None)
     ap.add_argument("--models", type=Path, default=None)
     ap.add_argument("--batches", type=int, default=40)
+    ap.add_argument("--preset", default="default", help="the training preset (batch sizes)")
     args = ap.parse_args()
     data = args.data or lerobot_home() / "pano"
     models = args.models or models_home()
@@ -100,7 +102,7 @@ def main() -> None:
     tasks = {}
     for name in ("autoencoder", "nav", "goal_checker"):
         task = TASKS[name](Request(model=name, env=args.env, data=data, out=models,
-                                   progress=False))
+                                   preset=args.preset, progress=False))
         tasks[name] = task
         pipeline, raw = train_rates(task, args.batches)
         print(f"| {task.type_name} | {task.schedule.batch_size} | {pipeline:,.0f} | {raw:,.0f} "

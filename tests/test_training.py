@@ -247,3 +247,15 @@ def test_a_model_loads_only_as_what_it_is_and_with_its_autoencoder(trained):
         load_model(checker, "pano_goal_checker", autoencoder_sha256="0" * 64)
     model = load_model(checker, "pano_goal_checker", autoencoder_sha256=_ae_sha(out))
     assert model.config.autoencoder_sha256 == _ae_sha(out) and not model.training
+
+
+def test_the_training_benchmark_runs_on_a_tiny_build(trained):
+    data, out = trained
+    script = Path(__file__).parent.parent / "pipelines" / "bench_train.py"
+    result = subprocess.run([sys.executable, str(script), "--env", "house2", "--data", str(data),
+                             "--models", str(out), "--batches", "2", "--preset", "tiny"],
+                            capture_output=True,
+                            text=True, timeout=300)
+    assert result.returncode == 0, result.stderr[-2000:]
+    for name in ("pano_autoencoder", "pano_nav", "pano_goal_checker", "embedding cache"):
+        assert name in result.stdout
