@@ -80,6 +80,7 @@ def model_card(task, record: dict, report: dict) -> str:
             lines += ["", f"![{png[:-4]}]({png})"]
     lines += ["", "## How to Get Started with the Model", "", "```python", "import pano_policy  "
               "# registers pano's models with LeRobot's factories", load_import, "",
-              f"model = {load_fn}(\"{kind}\").from_pretrained(\"{task.folder.name}\")", "```",
+              f"model = {load_fn}(\"{kind}\").from_pretrained(\"path/to/{task.folder.name}\")"
+              "  # this folder", "```",
               "", "All files are JSON, safetensors, PNG and Markdown: nothing is pickled.", ""]
     return "\n".join(lines)

@@ -1,0 +1,61 @@
+"""The test metrics of trained models beside the paper's, as a Markdown table.
+
+    python pipelines/model_table.py ~/.cache/pano/models [more model roots ...]
+
+Reads every model folder (``metrics.json`` + ``training.json``) below the roots given and
+prints one row per model: its datasets' goals and trajectories, the split, the test metric
+(the autoencoder's MSE and PSNR, the policy's action accuracy beside always-forward, the goal
+checker's accuracy, precision, recall and per-kind accuracy), the paper's figure for it, the
+best epoch and the training time.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+PAPER = {"pano_nav": "0.91 (avg)", "pano_goal_checker": "0.95 (avg)", "pano_autoencoder": "—"}
+
+
+def _row(folder: Path) -> dict:
+    metrics = json.loads((folder / "metrics.json").read_text())
+    record = json.loads((folder / "training.json").read_text())
+    test, history = metrics["test"], metrics["history"]
+    data = record["datasets"]
+    goals = data.get("panoramas", {}).get("episodes", "")
+    traj = data.get("trajectories", {}).get("episodes", "")
+    kind = record["type"]
+    if kind == "pano_autoencoder":
+        metric = f"MSE {test['test_mse']:.4f}, PSNR {test['test_psnr_db']:.1f} dB"
+    elif kind == "pano_nav":
+        metric = (f"accuracy **{test['test_accuracy']:.3f}** (always forward "
+                  f"{test.get('always_forward', float('nan')):.3f})")
+    else:
+        k = test["by_kind"]
+        metric = (f"accuracy **{test['test_accuracy']:.3f}**, precision "
+                  f"{test['test_precision']:.3f}, recall {test['test_recall']:.3f} (positive "
+                  f"{k['positive']['accuracy']:.3f}, hard neg. {k['hard_negative']['accuracy']:.3f}"
+                  f", easy neg. {k['easy_negative']['accuracy']:.3f})")
+    seconds = sum(h.get("seconds", 0) for h in history)
+    return {"model": folder.name, "goals": goals, "trajectories": traj,
+            "split": record["split"], "test": metric, "paper": PAPER[kind],
+            "best epoch": f"{test['best_epoch']} / {len(history)}",
+            "time": f"{seconds / 60:.1f} min"}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("roots", nargs="+", type=Path)
+    args = ap.parse_args()
+    from pano_policy.training.metrics import markdown_table
+
+    folders = sorted({m.parent for root in args.roots for m in root.rglob("metrics.json")
+                      if (m.parent / "training.json").is_file()})
+    rows = [_row(f) for f in folders]
+    print(markdown_table(rows, ["model", "goals", "trajectories", "split", "test", "paper",
+                                "best epoch", "time"]))
+
+
+if __name__ == "__main__":
+    main()
