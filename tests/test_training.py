@@ -271,3 +271,16 @@ def test_the_model_table_has_a_row_per_model(trained):
     assert [r.split(" | ")[0] for r in rows] == [
         "| house2-pano_autoencoder", "| house2-pano_goal_checker", "| house2-pano_nav"]
     assert "0.91 (avg)" in result.stdout and "PSNR" in result.stdout
+
+
+def test_the_docs_run_time_example_drives_a_trained_policy(trained):
+    """docs/models.md's run-time example, on the tiny house2 model: raw simulator frames in,
+    actions out, the history kept by the policy."""
+    import re
+
+    _, out = trained
+    text = (Path(__file__).parent.parent / "docs" / "models.md").read_text()
+    (code,) = [c for c in re.findall(r"```python\n(.*?)```", text, re.S) if "select_action" in c]
+    scope = {"folder": str(_folder(out, "pano_nav"))}
+    exec(code.replace('"house1"', '"house2"'), scope)  # noqa: S102 - our own docs
+    assert scope["action"].shape == (1, 4) and len(scope["policy"]._history) == 5
