@@ -58,8 +58,9 @@ def train_rates(task, batches: int) -> tuple[float, float]:
 
 def encode_rates(task) -> tuple[float, float, int]:
     """(cache frames/s over the bundle, raw encoder frames/s, frames)."""
+    from pano_dataset.read.arrays import ROW_BATCH
     from pano_policy.training import cache
-    from pano_policy.training.data import ROW_BATCH, find_sources
+    from pano_policy.training.data import find_sources
 
     encoder = task.autoencoder.encoder.eval()
     sources = find_sources(task.request.data, task.request.env,

@@ -48,14 +48,8 @@ from lerobot.processor import (
     make_policy_processor_pipelines,
 )
 
-from pano_dataset.format.features import (
-    DEPTH,
-    GOAL_INDEX,
-    RGB,
-    VIEW_INDEX,
-    decode_depth,
-    decode_rgb,
-)
+from pano_dataset.format.features import GOAL_INDEX, RGB, VIEW_INDEX
+from pano_dataset.read import arrays
 from pano_policy.policies.frames import DEPTH_UNITS, GOAL_DEPTH, GOAL_RGB, GOAL_VIEWS, MM_PER_M
 
 GOAL_VIEWS_STEP = "pano_goal_views"
@@ -64,38 +58,17 @@ EPISODE_INDEX = "episode_index"
 __all__ = ["GOAL_VIEWS_STEP", "GoalViewsStep", "goal_table", "panoramas_root"]
 
 
-def _data_files(root: Path) -> list[Path]:
-    files = sorted((Path(root) / "data").rglob("*.parquet"))
-    if not files:
-        raise FileNotFoundError(f"{root}: no data files (data/**/*.parquet)")
-    return files
-
-
-def _ints(column) -> np.ndarray:
-    """An int64 column as numpy; a shape-(1,) feature stored as a list flattened."""
-    import pyarrow as pa
-    import pyarrow.compute as pc
-
-    if pa.types.is_list(column.type) or pa.types.is_fixed_size_list(column.type):
-        column = pc.list_flatten(column)
-    return column.to_numpy().astype(np.int64)
-
-
 def goal_table(root: str | Path) -> torch.Tensor:
     """(episodes,) int64: the goal index of each episode of a dataset with ``goal.index``
     (trajectories, goal pairs), read from its own parquet files; -1 where an episode has no
     frame. One goal per episode, else ``ValueError``."""
     import pyarrow.parquet as pq
 
-    episodes, goals = [], []
-    for path in _data_files(root):
-        if GOAL_INDEX not in pq.read_schema(path).names:
-            raise ValueError(f"{root}: the data has no {GOAL_INDEX!r} column (the goal views "
-                             "come from trajectories or goal pairs)")
-        t = pq.read_table(path, columns=[EPISODE_INDEX, GOAL_INDEX])
-        episodes.append(_ints(t.column(EPISODE_INDEX)))
-        goals.append(_ints(t.column(GOAL_INDEX)))
-    episode, goal = np.concatenate(episodes), np.concatenate(goals)
+    if any(GOAL_INDEX not in pq.read_schema(p).names for p in arrays.data_files(root)):
+        raise ValueError(f"{root}: the data has no {GOAL_INDEX!r} column (the goal views "
+                         "come from trajectories or goal pairs)")
+    episode = arrays.column(root, EPISODE_INDEX).astype(np.int64)
+    goal = arrays.column(root, GOAL_INDEX).astype(np.int64)
     table = np.full(int(episode.max()) + 1, -1, np.int64)
     table[episode] = goal
     if (table[episode] != goal).any():
@@ -130,27 +103,15 @@ def load_panoramas(root: str | Path) -> tuple[torch.Tensor, torch.Tensor]:
     """Every goal's 8 views of a panoramas root, decoded: uint8 RGB (goals, 8, 3, H, W) and
     uint16 depth in mm (goals, 8, 1, H, W), goal g = episode g, views in ``view.index``
     order."""
-    import pyarrow.parquet as pq
-
-    rgb: dict[tuple[int, int], np.ndarray] = {}
-    depth: dict[tuple[int, int], np.ndarray] = {}
-    for path in _data_files(root):
-        t = pq.read_table(path, columns=[EPISODE_INDEX, VIEW_INDEX, RGB, DEPTH])
-        keys = zip(_ints(t.column(EPISODE_INDEX)).tolist(), _ints(t.column(VIEW_INDEX)).tolist(),
-                   strict=True)
-        for key, colour, dist in zip(keys, t.column(RGB).to_pylist(),
-                                     t.column(DEPTH).to_pylist(), strict=True):
-            rgb[key] = decode_rgb(colour["bytes"]).transpose(2, 0, 1)
-            depth[key] = decode_depth(dist["bytes"])[None]
-    goals = max(g for g, _ in rgb) + 1
-    missing = [(g, v) for g in range(goals) for v in range(GOAL_VIEWS) if (g, v) not in rgb]
-    if missing:
-        raise ValueError(f"{root}: goal {missing[0][0]} lacks view {missing[0][1]}")
-    order = [(g, v) for g in range(goals) for v in range(GOAL_VIEWS)]
-    shape = (goals, GOAL_VIEWS)
-    colours = np.stack([rgb[k] for k in order]).reshape(*shape, *rgb[order[0]].shape)
-    dists = np.stack([depth[k] for k in order]).reshape(*shape, *depth[order[0]].shape)
-    return torch.from_numpy(np.ascontiguousarray(colours)), torch.from_numpy(dists)
+    try:
+        rows = arrays.panorama_rows(arrays.column(root, EPISODE_INDEX),
+                                    arrays.column(root, VIEW_INDEX), GOAL_VIEWS)
+    except ValueError as exc:
+        raise ValueError(f"{root}: {exc}") from exc
+    frames = list(arrays.images(root))
+    rgb = np.concatenate([f[0] for f in frames])[rows].transpose(0, 1, 4, 2, 3)
+    depth = np.concatenate([f[1] for f in frames])[rows][:, :, None]
+    return torch.from_numpy(np.ascontiguousarray(rgb)), torch.from_numpy(depth)
 
 
 @ProcessorStepRegistry.register(GOAL_VIEWS_STEP)

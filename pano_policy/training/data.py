@@ -17,15 +17,12 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-import pyarrow as pa
 import pyarrow.parquet as pq
 
 from pano_dataset.errors import PanoError
-from pano_dataset.format.features import DEPTH, RGB, decode_depth, decode_rgb
 from pano_dataset.format.manifest import EPISODES, read_manifest
 from pano_dataset.paths import cache_dir
-
-ROW_BATCH = 256  # frames decoded at a time
+from pano_dataset.read import arrays
 
 
 @dataclass(frozen=True)
@@ -74,9 +71,6 @@ class Source:
                 "episodes": int(self.manifest["counts"]["episodes"]),
                 "train_episodes": self.train_episodes}
 
-    def data_files(self) -> list[Path]:
-        return sorted((self.root / "data").rglob("*.parquet"))
-
     def episodes(self) -> dict[str, np.ndarray]:
         """pano's per-episode table (``pano/episodes.parquet``), by column."""
         table = pq.read_table(self.root / EPISODES)
@@ -84,30 +78,15 @@ class Source:
 
     def column(self, name: str) -> np.ndarray:
         """A scalar or shape-(1,) column over every frame, in index order."""
-        parts = [pq.read_table(f, columns=[name])[name] for f in self.data_files()]
-        values = pa.chunked_array([c for p in parts for c in p.chunks])
-        if pa.types.is_list(values.type) or pa.types.is_fixed_size_list(values.type):
-            flat = pa.concat_arrays([c.flatten() for c in values.chunks]).to_numpy()
-            return flat.reshape(len(values), -1)[:, 0]
-        return values.to_numpy()
+        return arrays.column(self.root, name)
 
     def vectors(self, name: str) -> np.ndarray:
         """A vector column over every frame, (N, size), in index order."""
-        parts = [pq.read_table(f, columns=[name])[name] for f in self.data_files()]
-        values = pa.chunked_array([c for p in parts for c in p.chunks])
-        flat = pa.concat_arrays([c.flatten() for c in values.chunks]).to_numpy()
-        return flat.reshape(len(values), -1)
+        return arrays.vectors(self.root, name)
 
     def images(self) -> Iterator[tuple[np.ndarray, np.ndarray]]:
-        """The frames in index order, ``ROW_BATCH`` at a time: uint8 (n, H, W, 3) RGB and
-        uint16 (n, H, W) depth in mm, decoded from the stored PNGs."""
-        for path in self.data_files():
-            file = pq.ParquetFile(path)
-            for batch in file.iter_batches(batch_size=ROW_BATCH, columns=[RGB, DEPTH]):
-                rgb = batch.column(RGB).field("bytes").to_pylist()
-                depth = batch.column(DEPTH).field("bytes").to_pylist()
-                yield (np.stack([decode_rgb(b) for b in rgb]),
-                       np.stack([decode_depth(b) for b in depth]))
+        """The frames in index order, decoded a batch at a time (``arrays.images``)."""
+        return arrays.images(self.root)
 
 
 def background(items: Iterable, ahead: int = 2) -> Iterator:

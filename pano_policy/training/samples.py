@@ -19,6 +19,7 @@ import torch
 
 from pano_dataset.errors import PanoError
 from pano_dataset.format.features import ACTION, GOAL_INDEX, PAIR_KIND, REWARD, VIEW_INDEX
+from pano_dataset.read.arrays import panorama_rows
 from pano_dataset.sim.actions import ACTION_NAMES
 from pano_policy.policies.frames import GOAL_VIEWS
 from pano_policy.training.data import Source
@@ -69,13 +70,11 @@ class Examples:
 
 def goal_view_rows(panoramas: Source) -> np.ndarray:
     """(goals, 8) row of each goal's view ``k`` in the panoramas root."""
-    goal = panoramas.column(GOAL_INDEX).astype(np.int64)
-    view = panoramas.column(VIEW_INDEX).astype(np.int64)
-    rows = np.full((goal.max() + 1, GOAL_VIEWS), -1, np.int64)
-    rows[goal, view] = np.arange(len(goal))
-    if (rows < 0).any():
-        raise PanoError(f"{panoramas.root}: a goal lacks some of its {GOAL_VIEWS} views")
-    return rows
+    try:
+        return panorama_rows(panoramas.column(GOAL_INDEX), panoramas.column(VIEW_INDEX),
+                             GOAL_VIEWS)
+    except ValueError as exc:
+        raise PanoError(f"{panoramas.root}: {exc}") from exc
 
 
 def _split(episode: np.ndarray, n_train_episodes: int, split: str, test_fraction: float,
