@@ -1,4 +1,5 @@
-"""``pano-policy``: train the paper's three networks on the datasets ``pano-dataset`` built.
+"""``pano-policy``: train the paper's three networks on the datasets ``pano-dataset`` built,
+and evaluate the navigator (or any agent) in the environment.
 
 User mistakes raise ``PanoError``: one line, exit code 2, before any work starts.
 """
@@ -10,6 +11,7 @@ import os
 import sys
 from pathlib import Path
 
+from pano_dataset.build.config import default_workers
 from pano_dataset.errors import PanoError
 
 MODELS = ["autoencoder", "nav", "goal_checker", "all"]
@@ -27,6 +29,29 @@ def cmd_train(args: argparse.Namespace) -> int:
         progress=not args.no_progress,
         autoencoder=Path(args.autoencoder) if args.autoencoder else None)
     train(request)
+    return 0
+
+
+def cmd_eval(args: argparse.Namespace) -> int:
+    import shlex
+
+    from pano_dataset.build.config import lerobot_home
+    from pano_policy.evaluation.agents import AgentSpec
+    from pano_policy.evaluation.run import EvalRequest, eval_home, evaluate
+    from pano_policy.training.run import models_home
+
+    spec = AgentSpec(name=args.agent, variant=args.variant,
+                     models=Path(args.models or models_home()),
+                     policy=Path(args.policy) if args.policy else None,
+                     policy_variant=args.policy_variant, seed=args.seed)
+    request = EvalRequest(
+        env=args.env, data=Path(args.data or lerobot_home() / "pano"), agent=spec,
+        out=Path(args.out or eval_home()), episodes=args.episodes, goals=args.goals,
+        episode_file=Path(args.episode_file) if args.episode_file else None, seed=args.seed,
+        step_limit=args.max_steps, workers=args.workers or default_workers(),
+        renderer=args.renderer, progress=not args.no_progress, overwrite=args.overwrite,
+        command=" ".join(["pano-policy", *map(shlex.quote, sys.argv[1:])]))
+    evaluate(request)
     return 0
 
 
@@ -59,6 +84,39 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--device", default="auto", help="auto (a GPU where there is one), cpu, cuda")
     t.add_argument("--no-progress", action="store_true", help="no progress bars")
     t.set_defaults(func=cmd_train)
+
+    e = sub.add_parser("eval", help="evaluate an agent (the navigator by default) on an "
+                                    "environment's episodes: Success, SPL, OOR, plots")
+    e.add_argument("--env", required=True, help="the environment (its datasets give the scene, "
+                                                "robot, resolution and goal set)")
+    e.add_argument("--agent", default="navigator",
+                   help="navigator (default), expert, random, lerobot (any LeRobot policy "
+                        "folder, with --policy)")
+    e.add_argument("--variant", help="the navigator's goal check: no-loc (default: the learned "
+                                     "goal checker), loc (the true position), policy-done")
+    e.add_argument("--policy-variant", help="the pano_nav ablation the navigator drives with "
+                                            "(default 5h8g; 5h8g-done for policy-done)")
+    e.add_argument("--models", help="models root (default: $PANO_MODELS_HOME, else "
+                                    "~/.cache/pano/models)")
+    e.add_argument("--policy", help="a LeRobot policy folder, for --agent lerobot")
+    e.add_argument("--data", help="folder holding the <env>-<kind> dataset roots (default: "
+                                  "$HF_LEROBOT_HOME/pano)")
+    e.add_argument("--episodes", type=int, default=400, help="start-goal pairs (default 400)")
+    e.add_argument("--goals", default="fresh", help="fresh (new goal locations, the default) "
+                                                    "or test (the goal set's test goals)")
+    e.add_argument("--episode-file", help="a pano episode file (json.gz) to use instead")
+    e.add_argument("--max-steps", type=int, help="step limit per episode (default: 500 in the "
+                                                 "houses, 2000 in the areas)")
+    e.add_argument("--out", help="results root (default: $PANO_EVAL_HOME, else "
+                                 "~/.cache/pano/eval)")
+    e.add_argument("--workers", type=int, help="worker processes (default: every core)")
+    e.add_argument("--seed", type=int, default=0, help="seed of the episodes (and the random "
+                                                       "agent)")
+    e.add_argument("--renderer", default="auto", help="auto, tiny or egl")
+    e.add_argument("--overwrite", action="store_true",
+                   help="replace a results folder that holds another run")
+    e.add_argument("--no-progress", action="store_true", help="no progress bar")
+    e.set_defaults(func=cmd_eval)
     return parser
 
 
@@ -73,8 +131,9 @@ def main(argv: list[str] | None = None) -> int:
         print(f"pano-policy: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        print("pano-policy: interrupted (the last finished epoch is kept: the same command "
-              "resumes from it)", file=sys.stderr)
+        kept = ("finished episodes are kept" if args.command == "eval"
+                else "the last finished epoch is kept")
+        print(f"pano-policy: interrupted ({kept}: the same command resumes)", file=sys.stderr)
         return 130
 
 

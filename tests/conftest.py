@@ -56,3 +56,15 @@ def tiny_build():
     assert main(["build", "--env", "house2", "--preset", "tiny", "--workers", "2"]) == 0
     home = Path(os.environ["HF_LEROBOT_HOME"]) / "pano"
     return {kind: home / f"house2-{kind}" for kind in KINDS}
+
+
+@pytest.fixture(scope="session")
+def tiny_models(tiny_build, tmp_path_factory):
+    """The three models trained (tiny preset) on the tiny house2 build: (data, models root)."""
+    from pano_policy.cli import main
+
+    data = tiny_build["panoramas"].parent
+    out = tmp_path_factory.mktemp("models")
+    assert main(["train", "--env", "house2", "--preset", "tiny", "--data", str(data), "--out",
+                 str(out), "--no-progress", "--device", "cpu", "--model", "all"]) == 0
+    return data, out

@@ -33,11 +33,8 @@ def _train(data, out, *extra):
 
 
 @pytest.fixture(scope="module")
-def trained(tiny_build, tmp_path_factory):
-    data = tiny_build["panoramas"].parent
-    out = tmp_path_factory.mktemp("models")
-    assert _train(data, out, "--model", "all") == 0
-    return data, out
+def trained(tiny_models):
+    return tiny_models
 
 
 def _folder(out, name):

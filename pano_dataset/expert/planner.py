@@ -109,9 +109,23 @@ class GoalPlanner:
             expert = MCP_Geometric(self._cost, fully_connected=True)
             costs, _ = expert.find_costs([self._goal_cell])
             unit = MCP_Geometric(self._unit, fully_connected=True)
-            unit.find_costs([self._goal_cell])
+            unit_costs, _ = unit.find_costs([self._goal_cell])
             self._mcp = (expert, costs, unit)
+            self._unit_costs = unit_costs
         return self._mcp
+
+    def distance(self, xy: tuple[float, float]) -> float:
+        """Metres from ``xy`` to the goal along the coarse grid's 8-connected unit-cost field
+        (a lookup: no search; a few per cent above the string-pulled geodesic); ``inf`` where
+        the goal cannot be reached or ``xy`` is off the free space."""
+        self._fields()
+        try:
+            cell = self._snap(xy)
+        except ValueError:
+            return math.inf
+        step = self.factor * self.navmap.resolution
+        return float(self._unit_costs[cell]) * step + math.dist(
+            xy, self._coarse_to_world(np.array([cell]))[0])
 
     def plan(self, starts: list[tuple[float, float]]) -> list[Plan | None]:
         """A plan per start (None where the goal cannot be reached from it)."""

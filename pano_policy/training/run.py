@@ -48,6 +48,17 @@ def models_home() -> Path:
     return Path(os.environ.get("PANO_MODELS_HOME") or cache_dir() / "models")
 
 
+def model_name(env: str, type_name: str, variant: str | None = None, split: str = "goal"
+               ) -> str:
+    """A model folder's name: ``<env>-<type>[-<variant>][-paper-split]`` (the default
+    policy variant, 5h8g, is left out)."""
+    from pano_policy.policies.pano_nav.configuration_pano_nav import DEFAULT_VARIANT
+
+    name = f"{env}-{type_name}"
+    name += "" if variant in (None, DEFAULT_VARIANT) else f"-{variant}"
+    return name + ("-paper-split" if split == "paper" else "")
+
+
 @dataclass(frozen=True)
 class Request:
     """One ``pano-policy train`` call."""
@@ -132,8 +143,7 @@ class Task:
         return next(iter(self.sources.values())).resolution
 
     def name(self) -> str:
-        return f"{self.request.env}-{self.type_name}" + (
-            "-paper-split" if self.request.split == "paper" else "")
+        return model_name(self.request.env, self.type_name, split=self.request.split)
 
     @property
     def folder(self) -> Path:
@@ -412,11 +422,7 @@ class NavTask(EmbeddingTask):
                                         self.config.predict_done, request.split, request.seed)
 
     def name(self) -> str:
-        from pano_policy.policies.pano_nav.configuration_pano_nav import DEFAULT_VARIANT
-
-        base = f"{self.request.env}-{self.type_name}"
-        base += "" if self.variant == DEFAULT_VARIANT else f"-{self.variant}"
-        return base + ("-paper-split" if self.request.split == "paper" else "")
+        return model_name(self.request.env, self.type_name, self.variant, self.request.split)
 
     def new_config(self):
         from pano_policy.policies.pano_nav.configuration_pano_nav import PanoNavConfig

@@ -153,19 +153,32 @@ class PanoNavPolicy(FrozenEncoderModel, PreTrainedPolicy):
         single = rgb.ndim == 3
         current = self.encoder.embed(rgb[None] if single else rgb,
                                      depth[None] if single else depth)
+        goal = None
         if self._goal is None:
             goal = {GOAL_RGB: batch[GOAL_RGB], GOAL_DEPTH: batch[GOAL_DEPTH]}
             if single:
                 goal = {k: torch.as_tensor(v)[None] for k, v in goal.items()}
-            self._goal = self.goal_embeddings(goal)
+            goal = self.goal_embeddings(goal)
+        choice = self.step_embeddings(current, goal).argmax(-1)
+        return F.one_hot(choice, len(ACTION_NAMES)).float()[:, None]
+
+    @torch.no_grad()
+    def step_embeddings(self, current: torch.Tensor, goal: torch.Tensor | None = None
+                        ) -> torch.Tensor:
+        """(B, outputs) logits for the current frame's embedding (B, D), advancing the
+        history (an episode's first frame fills it); ``goal`` (B, 8, D), the goal views'
+        embeddings, is kept for the episode (give it on the first call). The navigator
+        embeds a frame once for the policy and the goal checker through this."""
+        if goal is not None:
+            self._goal = goal[:, : self.config.goal_views]
+        if self._goal is None:
+            raise ValueError("no goal embeddings: give them on an episode's first step")
         if not self._history:
             self._history.extend([current] * self._history.maxlen)
         else:
             self._history.append(current)
         frames = [self._history[len(self._history) - 1 + k] for k in self.config.offsets]
-        emb = torch.cat([torch.stack(frames, dim=1), self._goal], dim=1)
-        choice = self.logits(emb).argmax(-1)
-        return F.one_hot(choice, len(ACTION_NAMES)).float()[:, None]
+        return self.logits(torch.cat([torch.stack(frames, dim=1), self._goal], dim=1))
 
     @torch.no_grad()
     def select_action(self, batch: dict, **kwargs) -> torch.Tensor:

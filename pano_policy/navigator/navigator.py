@@ -1,0 +1,191 @@
+"""The navigator: the policy and the goal checker on one autoencoder, driving by argmax.
+
+Each frame is embedded once (the policy's frozen encoder; the goal checker was trained on the
+same autoencoder, which loading checks), then:
+
+- **no-loc** (the paper's main result): when the goal checker's P(at goal) is over
+  ``check_trigger`` (0.99), the robot turns a full circle in 10° steps, calling the checker
+  after each turn, and decides ``done`` if the mean is over ``check_accept`` (0.9); otherwise
+  it resumes the policy (and starts no new check for ``check_cooldown`` policy actions). The
+  check's frames do not enter the policy's history.
+- **loc**: ``done`` when the true position is within ``loc_radius`` (0.5 m) of the goal: the
+  paper's LOC, a goal checker without errors; the policy still never sees a position.
+- **policy-done**: the policy's own 4th output (the 5h8g-done model) says ``done``.
+
+Before it emits ``done`` it turns to face the goal panorama's first view: the view whose
+embedding is nearest the current one tells the heading offset (45° a view), and it turns that
+many 10° steps back (the paper's local alignment). Every turn counts as a step.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import torch
+
+from pano_dataset.errors import PanoError
+from pano_dataset.sim.actions import Action
+from pano_dataset.sim.simulator import PANORAMA_VIEWS
+from pano_policy.evaluation.agents import Agent, AgentSpec, register_agent
+from pano_policy.evaluation.env import DEPTH, GOAL_DEPTH, GOAL_RGB, RGB
+
+VARIANTS = ("no-loc", "loc", "policy-done")
+DONE_POLICY = "5h8g-done"  # the pano_nav variant with a done output
+
+
+@dataclass(frozen=True)
+class NavigatorConfig:
+    """The navigator's thresholds (the paper's, where it gives them)."""
+
+    check_trigger: float = 0.99
+    """P(at goal) over which a 360° check starts (no-loc)."""
+    check_accept: float = 0.9
+    """Mean P(at goal) over the check's turns over which the robot says done."""
+    check_cooldown: int = 10
+    """Policy actions after a failed check before another may start (pano's: without it the
+    robot would check again on the spot until the step limit)."""
+    loc_radius: float = 0.5
+    """Metres: LOC says done within this true distance of the goal."""
+    align: bool = True
+    """Turn to face the goal panorama's first view before done."""
+
+
+def model_folders(models: Path, env: str, variant: str, policy_variant: str | None
+                  ) -> dict[str, Path]:
+    """The model folders a variant needs under a models root (``<models>/pano/<env>-...``)."""
+    from pano_policy.training.run import model_name
+
+    nav = policy_variant or (DONE_POLICY if variant == "policy-done" else None)
+    folders = {"policy": Path(models) / "pano" / model_name(env, "pano_nav", nav)}
+    if variant == "no-loc":
+        folders["goal checker"] = Path(models) / "pano" / model_name(env, "pano_goal_checker")
+    return folders
+
+
+def _trained_on(folder: Path) -> tuple[int, set[str]]:
+    """A model folder's encoder resolution and the environments of its training datasets."""
+    try:
+        config = json.loads((folder / "config.json").read_text())
+        training = json.loads((folder / "training.json").read_text())
+        resolution = int(config["encoder"]["resolution"])
+        repos = [d["repo_id"] for d in training["datasets"].values()]
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise PanoError(f"{folder}: not a model folder pano-policy train wrote ({exc})") from None
+    return resolution, {r.split("/")[-1].rsplit("-", 1)[0] for r in repos}
+
+
+@register_agent
+class Navigator(Agent):
+    name = "navigator"
+    variants = VARIANTS
+    uses_info = "nothing (loc: the true distance to the goal)"
+
+    @classmethod
+    def check(cls, spec: AgentSpec, world) -> dict:
+        variant = cls.resolve_variant(spec.variant)
+        if spec.models is None:
+            raise PanoError("the navigator needs --models (a models root)")
+        record = {}
+        for role, folder in model_folders(spec.models, world.env, variant,
+                                          spec.policy_variant).items():
+            if not (folder / "config.json").is_file():
+                raise PanoError(f"the {variant} navigator needs its {role}: no model at "
+                                f"{folder} (train it: pano-policy train --env {world.env})")
+            resolution, envs = _trained_on(folder)
+            if resolution != world.sim.resolution:
+                raise PanoError(f"{folder}: trained on {resolution}² frames; the episodes are "
+                                f"{world.sim.resolution}²")
+            if envs != {world.env}:
+                raise PanoError(f"{folder}: trained on {', '.join(sorted(envs))}, not on "
+                                f"{world.env}")
+            from pano_policy.policies.loading import model_sha256
+
+            record[role] = {"folder": str(folder), "sha256": model_sha256(folder)}
+        return record
+
+    def __init__(self, spec: AgentSpec, world, config: NavigatorConfig | None = None,
+                 policy=None, goal_checker=None) -> None:
+        """Loads the models from ``spec.models``; ``policy`` / ``goal_checker`` given here
+        (loaded models, or stand-ins in tests) are used instead."""
+        super().__init__(spec, world)
+        from pano_policy.policies.loading import load_model
+
+        self.config = config or NavigatorConfig()
+        folders = model_folders(spec.models or Path("."), world.env, self.variant,
+                                spec.policy_variant)
+        self.policy = policy or load_model(folders["policy"], "pano_nav")
+        if self.variant == "policy-done" and not self.policy.config.predict_done:
+            raise PanoError(f"{folders['policy']}: a policy without a done output")
+        self.goal_checker = goal_checker
+        if self.variant == "no-loc" and goal_checker is None:
+            self.goal_checker = load_model(folders["goal checker"], "pano_goal_checker",
+                                           self.policy.config.autoencoder_sha256)
+
+    # ------------------------------------------------------------------ episode
+    def reset(self, observation: dict, info: dict) -> None:
+        super().reset(observation, info)
+        self.policy.reset()
+        self.goal = self.embed(observation[GOAL_RGB], observation[GOAL_DEPTH])[None]
+        self.first = True
+        self.pending: list[Action] = []  # the alignment's turns and the final done, reversed
+        self.probabilities: list[float] = []
+        self.cooldown = 0
+
+    @torch.no_grad()
+    def embed(self, rgb, depth) -> torch.Tensor:
+        return self.policy.encoder.embed(torch.as_tensor(rgb), torch.as_tensor(depth))
+
+    @torch.no_grad()
+    def p_goal(self, current: torch.Tensor) -> float:
+        """P(at goal) of the current view's embedding (1, D) under the goal checker."""
+        from pano_policy.policies.frames import EMBEDDINGS
+
+        emb = torch.cat([current[:, None], self.goal], dim=1)
+        return float(self.goal_checker.compute_reward({EMBEDDINGS: emb})[0])
+
+    def act(self, observation: dict, info: dict) -> int:
+        if self.pending:
+            return int(self.pending.pop())
+        current = self.embed(observation[RGB][None], observation[DEPTH][None])
+        if self.phase == "check":
+            self.probabilities.append(self.p_goal(current))
+            if len(self.probabilities) < self.turns_per_circle:
+                return int(Action.LEFT)
+            accepted = sum(self.probabilities) / len(self.probabilities) > self.config.check_accept
+            self.probabilities = []
+            if accepted:
+                return self.finish(current)
+            self.phase, self.cooldown = "policy", self.config.check_cooldown
+        self.phase = "policy"
+        logits = self.policy.step_embeddings(current, self.goal if self.first else None)
+        self.first = False
+        action = Action(int(logits.argmax(-1)[0]))
+        may_check = self.cooldown == 0
+        self.cooldown = max(0, self.cooldown - 1)
+        if self.variant == "loc" and info["distance_to_goal"] <= self.config.loc_radius:
+            return self.finish(current)
+        if self.variant == "policy-done" and action == Action.STOP:
+            return self.finish(current)
+        if (self.variant == "no-loc" and may_check
+                and self.p_goal(current) > self.config.check_trigger):
+            self.phase, self.checks = "check", self.checks + 1
+            return int(Action.LEFT)
+        return int(action)
+
+    @property
+    def turns_per_circle(self) -> int:
+        return round(360.0 / self.world.sim.robot.turn_step_deg)
+
+    def finish(self, current: torch.Tensor) -> int:
+        """Align with the panorama's first view (if configured), then done."""
+        self.pending = [Action.STOP]
+        if self.config.align:
+            view = int(torch.cdist(current[None], self.goal)[0, 0].argmin())
+            offset = view * 360.0 / PANORAMA_VIEWS  # degrees left of the first view
+            offset = offset - 360.0 if offset > 180.0 else offset
+            turns = round(abs(offset) / self.world.sim.robot.turn_step_deg)
+            self.pending += [Action.RIGHT if offset > 0 else Action.LEFT] * turns
+        self.phase = "align"
+        return int(self.pending.pop())

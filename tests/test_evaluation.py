@@ -1,0 +1,348 @@
+"""Evaluation: the measures against hand-computed cases, the episode file (Habitat layout, y-up
+frame, round trip, refusals), the Gymnasium env (``check_env``), the navigator's 360° check and
+alignment with stand-in models, and ``pano-policy eval`` with the expert, random and
+navigator agents on a tiny build: results, resume, bad input."""
+
+import gzip
+import json
+import math
+import shutil
+from dataclasses import replace
+
+import numpy as np
+import pytest
+import torch
+from helpers import one_line_error as _one_line_error
+
+from pano_dataset.errors import PanoError
+from pano_dataset.sim.actions import Action
+from pano_dataset.sim.pose import Pose2D
+from pano_policy.cli import main
+from pano_policy.evaluation.agents import AgentSpec
+from pano_policy.evaluation.episodes import (
+    EpisodeSet,
+    habitat_pose,
+    pose_from_habitat,
+)
+from pano_policy.evaluation.metrics import Outcome, summarize
+
+
+def one_line_error(capsys, args, *needles):
+    _one_line_error(capsys, args, *needles, main=main)
+
+
+def outcome(k, goal="g0", done=True, distance=0.1, collided=False, steps=50, path=3.0,
+            geodesic=2.0, expert=2.5, limit=500):
+    return Outcome(k, goal, done, distance, collided, steps, limit, path, geodesic, expert)
+
+
+# ---------------------------------------------------------------------- measures
+def test_the_measures_match_hand_computed_cases():
+    cases = [
+        outcome(0, path=4.0),                     # success, p = 2 l: SPL 0.5, OOR 2
+        outcome(1, path=1.5),                     # success, p < l: SPL uses max(p, l) = l
+        outcome(2, done=False, collided=True),    # a collision ends it: failure
+        outcome(3, done=False, steps=500),        # timeout
+        outcome(4, distance=0.8),                 # done 0.8 m away: a failure, but within 1 m
+    ]
+    s = summarize(cases)
+    assert s["success"]["value"] == pytest.approx(2 / 5)
+    assert s["spl"]["value"] == pytest.approx((0.5 + 1.0) / 5)
+    assert s["spl_expert"]["value"] == pytest.approx((2.5 / 4.0 + 1.0) / 5)
+    assert s["oor"]["value"] == pytest.approx((2.0 + 0.75) / 2)  # successes only
+    assert s["oor"]["n"] == 2
+    assert s["oor_expert"]["value"] == pytest.approx((4.0 / 2.5 + 1.5 / 2.5) / 2)
+    assert s["success_1m"]["value"] == pytest.approx(3 / 5)
+    assert s["collision_rate"]["value"] == pytest.approx(1 / 5)
+    assert s["timeout_rate"]["value"] == pytest.approx(1 / 5)
+    assert s["steps"]["value"] == pytest.approx((50 * 4 + 500) / 5)
+    assert not outcome(5, collided=True).success  # done after a collision still fails
+
+
+def test_intervals_resample_whole_goals():
+    # goal a: three successes; goal b: one failure. Resampling goals can only give 0, 3/4, 1
+    cases = [outcome(k, goal="a") for k in range(3)] + [outcome(3, goal="b", done=False)]
+    s = summarize(cases)["success"]
+    assert s["value"] == pytest.approx(0.75)
+    assert {s["low"], s["high"]} <= {0.0, 0.75, 1.0} and s["low"] < s["high"]
+    no_success = summarize([outcome(0, done=False)])
+    assert no_success["oor"]["value"] is None and no_success["success"]["value"] == 0.0
+
+
+# ---------------------------------------------------------------------- episode file
+def _rotate(q, v):
+    """Rotate vector v by the quaternion q = [x, y, z, w]."""
+    x, y, z, w = q
+    u = np.array([x, y, z])
+    v = np.asarray(v, float)
+    return 2 * u.dot(v) * u + (w * w - u.dot(u)) * v + 2 * w * np.cross(u, v)
+
+
+@pytest.mark.parametrize("yaw", [0.0, 0.5, math.pi / 2, -2.0, math.pi])
+def test_habitat_frame_round_trips_and_faces_the_same_way(yaw):
+    pose = Pose2D(1.25, -3.5, yaw)
+    position, rotation = habitat_pose(pose)
+    assert position == [1.25, 0.0, 3.5]  # (x, y) -> (x, 0, -y)
+    back = pose_from_habitat(position, rotation)
+    assert (back.x, back.y) == (pose.x, pose.y)
+    assert math.isclose(math.cos(back.yaw - yaw), 1.0, abs_tol=1e-9)
+    # Habitat's agent looks along -Z; rotated, that must be pano's heading mapped to y-up
+    facing = _rotate(rotation, [0.0, 0.0, -1.0])
+    assert np.allclose(facing, [math.cos(yaw), 0.0, -math.sin(yaw)], atol=1e-9)
+
+
+@pytest.fixture(scope="module")
+def world(tiny_build):
+    from pano_policy.evaluation.world import world_from_dataset
+
+    return world_from_dataset(tiny_build["panoramas"].parent, "house2", "tiny")
+
+
+def _episode_set(world, n=3, goals="fresh"):
+    from pano_policy.evaluation.episodes import make_episodes
+
+    made = make_episodes(world.sim, world.navmap, world.goal_set, n, goals, seed=5)
+    return EpisodeSet(world.env, world.scene.sha256, world.sim.resolution, world.sim.robot,
+                      goals, 5, tuple(made), world.planner, world.goal_set.content_sha256)
+
+
+def test_episodes_have_drivable_starts_fresh_goals_and_round_trip(world, tmp_path):
+    episodes = _episode_set(world, 4)
+    assert episodes == _episode_set(world, 4)  # the seed fixes them
+    for e in episodes.episodes:
+        assert e.start.distance_to(e.goal) >= 1.0 and e.goal_index is None
+        assert 0 < e.geodesic <= e.expert_length + 1e-6 and e.step_limit == 500
+        assert not world.goal_set.taken(e.goal)
+        assert e.nearest_train_goal == pytest.approx(world.goal_set.nearest_train(e.goal))
+    path = tmp_path / "episodes.json.gz"
+    episodes.save(path)
+    assert EpisodeSet.load(path) == episodes
+    data = json.loads(gzip.decompress(path.read_bytes()))
+    first = data["episodes"][0]
+    # Habitat's PointNav fields, nothing else at the top of an episode
+    assert set(first) == {"episode_id", "scene_id", "start_position", "start_rotation",
+                          "goals", "info"}
+    assert set(first["goals"][0]) == {"position", "radius"}
+    assert first["info"]["geodesic_distance"] == episodes.episodes[0].geodesic
+    test = _episode_set(world, 3, "test")
+    test_goals = {g.index for g in world.goal_set.test}
+    assert all(e.goal_index in test_goals for e in test.episodes)
+
+
+def test_a_foreign_or_future_episode_file_is_refused(world, tmp_path):
+    episodes = _episode_set(world, 1)
+    with pytest.raises(PanoError, match="not 'house2'"):
+        world.check_episodes(replace(episodes, env="house1"))
+    path = tmp_path / "e.json.gz"
+    episodes.save(path)
+    data = json.loads(gzip.decompress(path.read_bytes()))
+    data["pano"]["version"] = 99
+    with gzip.open(path, "wt") as f:
+        json.dump(data, f)
+    with pytest.raises(PanoError, match="version 99"):
+        EpisodeSet.load(path)
+    path.write_text("not gzip")
+    with pytest.raises(PanoError, match="not a gzipped JSON"):
+        EpisodeSet.load(path)
+
+
+# ---------------------------------------------------------------------- the Gymnasium env
+def test_the_env_passes_gymnasiums_checker_and_makes_by_id(world):
+    import gymnasium as gym
+    from gymnasium.utils.env_checker import check_env
+
+    from pano_policy.evaluation import ENV_ID, ImageNavEnv
+
+    env = ImageNavEnv("house2", world=world)
+    check_env(env, skip_render_check=True)
+    made = gym.make(ENV_ID, env="house2", resolution=32, renderer="tiny")
+    obs, info = made.reset(seed=3)
+    assert obs["goal_rgb"].shape == (8, 32, 32, 3) and obs["depth"].dtype == np.uint16
+    assert {"pose", "collided", "geodesic_distance"} <= set(info)
+    obs2, info2 = made.reset(seed=3)
+    assert np.array_equal(info["pose"], info2["pose"])
+    _, _, terminated, _, info = made.step(int(Action.STOP))
+    assert terminated and info["called_done"]
+    made.close()
+
+
+def test_a_collision_ends_the_episode_as_a_failure(world):
+    from pano_policy.evaluation import ImageNavEnv
+
+    env = ImageNavEnv("house2", world=world)
+    env.reset(seed=0)
+    for _ in range(400):  # drive straight into a wall
+        _, _, terminated, truncated, info = env.step(int(Action.FORWARD))
+        if terminated or truncated:
+            break
+    assert terminated and info["collided"] and not info["success"]
+
+
+# ---------------------------------------------------------------------- the navigator's check
+class _Encoder:
+    def embed(self, rgb, depth):
+        x = torch.as_tensor(rgb).float()
+        return x.reshape(*x.shape[:-3], -1)[..., :8] / 255.0
+
+
+class _Policy:
+    """Turns left forever (never collides); no done output."""
+
+    def __init__(self):
+        self.encoder, self.config = _Encoder(), type("C", (), {"predict_done": False})()
+
+    def reset(self):
+        pass
+
+    def step_embeddings(self, current, goal=None):
+        return torch.tensor([[0.0, 1.0, 0.0]])
+
+
+class _Checker:
+    """P(at goal) from a script, then ``rest``."""
+
+    def __init__(self, script, rest=0.0):
+        self.script, self.rest = list(script), rest
+
+    def compute_reward(self, batch):
+        return torch.tensor([self.script.pop(0) if self.script else self.rest])
+
+
+def _navigate(world, checker, limit=200, **config):
+    from pano_policy.evaluation import ImageNavEnv
+    from pano_policy.navigator import Navigator, NavigatorConfig
+
+    env = ImageNavEnv("house2", world=world, step_limit=limit)
+    nav = Navigator(AgentSpec(variant="no-loc"), world, NavigatorConfig(**config),
+                    policy=_Policy(), goal_checker=checker)
+    obs, info = env.reset(seed=1)
+    nav.reset(obs, info)
+    phases, actions = [], []
+    done = False
+    while not done:
+        a = nav.act(obs, info)
+        actions.append(a)
+        phases.append(nav.phase)
+        obs, _, term, trunc, info = env.step(a)
+        done = term or trunc
+    return actions, phases, nav
+
+
+def test_the_360_check_says_done_when_its_mean_is_over_the_threshold(world):
+    # 3 policy steps below the trigger, then 0.995 starts a check; its 36 readings average 0.95
+    checker = _Checker([0.5, 0.5, 0.5, 0.995] + [0.95] * 36)
+    actions, phases, nav = _navigate(world, checker, align=False)
+    assert phases.count("check") == 36 and nav.checks == 1
+    assert actions[:3] == [Action.LEFT] * 3 and actions[-1] == Action.STOP
+    assert len(actions) == 3 + 36 + 1
+
+
+def test_a_failed_check_resumes_the_policy_and_waits_before_the_next(world):
+    # the check's readings average 0.5: resume; the trigger stays high, but a new check waits
+    # for the cooldown's 10 policy actions
+    checker = _Checker([0.995] + [0.5] * 36, rest=0.999)
+    actions, phases, nav = _navigate(world, checker, limit=80, align=False)
+    first_end = phases.index("check") + 36
+    assert phases[first_end:first_end + 10] == ["policy"] * 10
+    assert phases[first_end + 10] == "check" and nav.checks >= 2
+    assert Action.STOP not in actions[:first_end + 10]
+
+
+@pytest.mark.parametrize("view, turns, way", [(0, 0, None), (2, 9, Action.RIGHT),
+                                             (6, 9, Action.LEFT), (1, 4, Action.RIGHT)])
+def test_alignment_turns_back_to_the_first_goal_view(world, view, turns, way):
+    from pano_policy.navigator import Navigator
+
+    nav = Navigator(AgentSpec(variant="no-loc"), world, policy=_Policy(),
+                    goal_checker=_Checker([]))
+    goal = torch.eye(8)[None]  # view k's embedding: the k-th unit vector
+    nav.goal, nav.pending = goal, []
+    actions = [nav.finish(goal[:, view])]
+    while nav.pending:
+        actions.append(nav.pending.pop())
+    assert actions[-1] == Action.STOP and len(actions) == turns + 1
+    assert all(a == way for a in actions[:-1])
+
+
+# ---------------------------------------------------------------------- pano-policy eval
+def _eval(data, out, *extra):
+    return main(["eval", "--env", "house2", "--data", str(data), "--out", str(out),
+                 "--no-progress", "--workers", "1", *extra])
+
+
+def test_the_expert_succeeds_and_the_random_agent_does_not(tiny_build, tmp_path, capsys):
+    data = tiny_build["panoramas"].parent
+    assert _eval(data, tmp_path, "--agent", "expert", "--episodes", "5") == 0
+    run = tmp_path / "house2" / "expert"
+    result = json.loads((run / "results.json").read_text())
+    s = result["summary"]
+    assert s["success"]["value"] == 1.0 and s["collision_rate"]["value"] == 0.0
+    assert s["spl_expert"]["value"] > 0.95 and s["oor"]["value"] >= 1.0
+    assert {"episodes.csv", "results.md", "trajectories.png", "episodes.jsonl"} <= {
+        p.name for p in run.iterdir()}
+    assert "| expert" in (run / "results.md").read_text()
+    assert _eval(data, tmp_path, "--agent", "random", "--episodes", "5") == 0
+    random = json.loads((tmp_path / "house2" / "random" / "results.json").read_text())
+    assert random["summary"]["success"]["value"] <= 0.4
+    # the same episode file served both
+    assert result["episodes"]["file"] == random["episodes"]["file"]
+    capsys.readouterr()
+    assert _eval(data, tmp_path, "--agent", "expert", "--episodes", "5") == 0
+    assert "up to date" in capsys.readouterr().err
+
+
+def test_a_stopped_run_resumes_with_its_finished_episodes(tiny_build, tmp_path):
+    data = tiny_build["panoramas"].parent
+    assert _eval(data, tmp_path, "--agent", "random", "--episodes", "6") == 0
+    run = tmp_path / "house2" / "random"
+    whole = json.loads((run / "results.json").read_text())["summary"]
+    lines = (run / "episodes.jsonl").read_text().splitlines()
+    # a run killed after three episodes, mid-way through writing the fourth
+    (run / "results.json").unlink()
+    (run / "episodes.jsonl").write_text("\n".join(lines[:3]) + "\n" + lines[3][:20])
+    assert _eval(data, tmp_path, "--agent", "random", "--episodes", "6") == 0
+    resumed = json.loads((run / "results.json").read_text())
+    assert resumed["throughput"]["episodes"] == 3 and resumed["summary"] == whole
+
+
+def test_the_navigator_runs_with_trained_models(tiny_models, tmp_path):
+    data, models = tiny_models
+    for variant in ("no-loc", "loc"):
+        assert _eval(data, tmp_path, "--models", str(models), "--variant", variant,
+                     "--episodes", "2", "--max-steps", "60") == 0
+        result = json.loads((tmp_path / "house2" / f"navigator-{variant}" / "results.json"
+                             ).read_text())
+        assert result["summary"]["steps"]["value"] <= 60
+        assert "policy" in result["models"]
+
+
+def test_bad_input_is_one_line_before_any_work(tiny_models, tmp_path, capsys):
+    data, models = tiny_models
+    base = ["eval", "--env", "house2", "--data", str(data), "--out", str(tmp_path),
+            "--no-progress"]
+    one_line_error(capsys, [*base, "--agent", "nope"], "unknown agent 'nope'", "navigator")
+    one_line_error(capsys, [*base, "--variant", "nope", "--models", str(models)],
+                   "unknown variant 'nope'", "no-loc")
+    one_line_error(capsys, [*base, "--models", str(tmp_path / "empty")], "needs its policy")
+    one_line_error(capsys, [*base, "--variant", "policy-done", "--models", str(models)],
+                   "needs its policy", "5h8g-done")
+    one_line_error(capsys, [*base, "--episodes", "0"], "--episodes")
+    one_line_error(capsys, [*base, "--env", "house1"], "house1-panoramas")
+    # models of another resolution
+    other = tmp_path / "other"
+    shutil.copytree(models, other)
+    config = other / "pano" / "house2-pano_nav" / "config.json"
+    data_ = json.loads(config.read_text())
+    data_["encoder"]["resolution"] = 64
+    config.write_text(json.dumps(data_))
+    one_line_error(capsys, [*base, "--models", str(other), "--variant", "loc"], "64²")
+    # an episode file of another environment
+    from pano_policy.evaluation.world import world_from_dataset
+
+    world = world_from_dataset(data, "house2", "tiny")
+    path = tmp_path / "foreign.json.gz"
+    replace(_episode_set(world, 1), env="house1").save(path)
+    one_line_error(capsys, [*base, "--agent", "expert", "--episode-file", str(path)],
+                   "for env 'house1'")
+    assert not (tmp_path / "house2" / "expert").exists()
+
