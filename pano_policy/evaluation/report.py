@@ -151,3 +151,36 @@ def write_report(folder: Path, result: dict, records: list, navmap) -> None:
     write_text(folder / "results.md", text)
     trajectory_plots(folder, navmap, records, f"{result['env']}: {result['agent_tag']}")
     write_text(folder / "results.json", json.dumps(result, indent=2, default=str))
+
+
+def comparison_table(results: dict[str, dict[str, dict]]) -> str:
+    """The paper's comparison table: per environment and navigator variant (``results``:
+    env -> variant -> a ``results.json``), Success, SPL and OOR against the geodesic and the
+    planner's path beside the paper's figures, then the average over the environments."""
+    cols = ["success", "spl", "oor", "spl_expert", "oor_expert"]
+    lines = ["| environment | model | " + " | ".join(MEASURES[m].label for m in cols)
+             + " | paper Success | paper SPL | paper OOR |",
+             "|---" * (len(cols) + 5) + "|"]
+    means: dict[str, list[list[float]]] = {}
+    for env, by_variant in results.items():
+        for variant, result in by_variant.items():
+            summary = result["summary"]
+            paper = PAPER.get(env, {}).get(variant)
+            ours = [cell(summary.get(m)) for m in cols]
+            theirs = [f"{v:.4f}" if k < 2 else f"{v:.3f}" for k, v in enumerate(paper)
+                      ] if paper else ["—"] * 3
+            n = summary["success"]["n"]
+            lines.append(f"| {env} ({n} ep.) | {variant} | " + " | ".join(ours + theirs) + " |")
+            means.setdefault(variant, []).append(
+                [summary[m]["value"] if summary[m]["value"] is not None else math.nan
+                 for m in cols])
+    if len(results) > 1:
+        for variant, rows in means.items():
+            avg = np.nanmean(np.array(rows), axis=0)
+            paper = PAPER["average"].get(variant)
+            theirs = [f"{v:.4f}" if k < 2 else f"{v:.3f}" for k, v in enumerate(paper)
+                      ] if paper else ["—"] * 3
+            lines.append(f"| **average** ({len(rows)} envs) | {variant} | "
+                         + " | ".join(f"{v:.3f}" for v in avg) + " | " + " | ".join(theirs)
+                         + " |")
+    return "\n".join(lines) + "\n"
