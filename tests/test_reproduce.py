@@ -32,3 +32,18 @@ def test_reproduce_runs_every_stage_and_writes_the_report(tiny_models, tmp_path)
     assert again.returncode == 0, again.stderr[-3000:]
     # the three models and the three evaluations
     assert (again.stdout + again.stderr).count("up to date") >= 6
+
+
+def test_the_ablation_trains_and_evaluates_each_row(tiny_models, tmp_path):
+    data, models = tiny_models
+    cmd = [sys.executable, str(ROOT / "pipelines" / "ablation.py"), "--env", "house2",
+           "--preset", "tiny", "--episodes", "1", "--max-steps", "30", "--workers", "1",
+           "--policies", "1h1g", "5h8g", "5h8g-done", "--data", str(data), "--models",
+           str(models), "--evals", str(tmp_path / "evals"), "--out", str(tmp_path / "out")]
+    result = subprocess.run(cmd, capture_output=True, text=True, timeout=600, cwd=tmp_path)
+    assert result.returncode == 0, result.stderr[-3000:]
+    table = (tmp_path / "out" / "ablation.md").read_text()
+    for row in ("| 1h1g (navigator-loc-1h1g) |", "| 5h8g (navigator-loc) |",
+                "| 5h8g-done (navigator-policy-done) |"):
+        assert row in table
+    assert "0.8847" in table and "not SPL as the paper defines it" in table

@@ -61,6 +61,8 @@ def write_csv(path: Path, records: list) -> None:
 
 
 def write_text(path: Path, text: str) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+
     def write(tmp: str) -> None:
         Path(tmp).write_text(text)
     atomic_write(path, write)
@@ -184,3 +186,27 @@ def comparison_table(results: dict[str, dict[str, dict]]) -> str:
                          + " | ".join(f"{v:.3f}" for v in avg) + " | " + " | ".join(theirs)
                          + " |")
     return "\n".join(lines) + "\n"
+
+
+ABLATION_NOTE = ("The paper's ablation column headed \"SPL\" holds values over 1 (2.3 to 6.6), "
+                 "so it is not SPL as the paper defines it (at most the success rate); the "
+                 "paper does not say what it is. It is copied as printed, under its own "
+                 "heading, and pano's SPL columns are SPL as defined.")
+
+
+def ablation_table(results: dict[str, dict]) -> str:
+    """The paper's ablation table: a row per policy variant (``results``: variant -> a
+    ``results.json``) with success, SPL, OOR, actions and timeouts beside the paper's row."""
+    from pano_policy.evaluation.paper import ABLATION
+
+    cols = ["success", "spl", "spl_expert", "oor_expert", "steps", "timeout_rate"]
+    lines = ["| model | " + " | ".join(MEASURES[m].label for m in cols)
+             + " | paper Success | paper \"SPL\" column | paper actions | paper timeouts |",
+             "|---" * (len(cols) + 5) + "|"]
+    for variant, result in results.items():
+        paper = ABLATION.get(variant)
+        theirs = [f"{v:g}" for v in paper] if paper else ["—"] * 4
+        lines.append(f"| {variant} ({result['agent_tag']}) | "
+                     + " | ".join(cell(result["summary"].get(m)) for m in cols) + " | "
+                     + " | ".join(theirs) + " |")
+    return "\n".join(lines) + "\n\n" + ABLATION_NOTE + "\n"
