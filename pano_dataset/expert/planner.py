@@ -18,6 +18,7 @@ import numpy as np
 from ..sim.navmap import NavMap
 
 WAYPOINT_SPACING = 0.01  # metres between expert waypoints
+NEAR_CELLS = 10  # coarse cells searched around a point off the coarse free space (30 cm)
 
 
 @dataclass(frozen=True)
@@ -116,14 +117,26 @@ class GoalPlanner:
 
     def distance(self, xy: tuple[float, float]) -> float:
         """Metres from ``xy`` to the goal along the coarse grid's 8-connected unit-cost field
-        (a lookup: no search; a few per cent above the string-pulled geodesic); ``inf`` where
-        the goal cannot be reached or ``xy`` is off the free space."""
+        (a lookup: no search; a few per cent above the string-pulled geodesic): through the
+        nearest coarse cell a straight free line reaches or, for a point squeezed against an
+        edge where there is none, the best coarse cell within ``NEAR_CELLS``; ``inf`` only
+        where no reachable cell is that near."""
         self._fields()
+        step = self.factor * self.navmap.resolution
         try:
             cell = self._snap(xy)
         except ValueError:
-            return math.inf
-        step = self.factor * self.navmap.resolution
+            i, j = self.navmap.to_cell(*xy)
+            ci, cj, r = i // self.factor, j // self.factor, NEAR_CELLS
+            h, w = self._unit_costs.shape
+            a0, b0 = max(0, ci - r), max(0, cj - r)
+            window = self._unit_costs[a0:min(h, ci + r + 1), b0:min(w, cj + r + 1)]
+            if not np.isfinite(window).any():
+                return math.inf
+            a, b = np.nonzero(np.isfinite(window))
+            cells = np.stack([a + a0, b + b0], axis=1)
+            d = window[a, b] * step + np.hypot(*(self._coarse_to_world(cells) - xy).T)
+            return float(d.min())
         return float(self._unit_costs[cell]) * step + math.dist(
             xy, self._coarse_to_world(np.array([cell]))[0])
 
