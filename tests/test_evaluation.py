@@ -346,3 +346,14 @@ def test_bad_input_is_one_line_before_any_work(tiny_models, tmp_path, capsys):
                    "for env 'house1'")
     assert not (tmp_path / "house2" / "expert").exists()
 
+
+
+def test_the_docs_gymnasium_example_runs():
+    from pathlib import Path
+
+    text = (Path(__file__).resolve().parents[1] / "docs" / "evaluation.md").read_text()
+    block = text.split("## The Gymnasium environment")[1].split("```python")[1].split("```")[0]
+    namespace: dict = {}
+    exec(block, namespace)  # noqa: S102 - the docs' own example
+    assert namespace["obs"]["goal_rgb"].shape == (8, 64, 64, 3)
+    assert "pose" in namespace["info"]

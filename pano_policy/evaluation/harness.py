@@ -54,16 +54,19 @@ class Record:
     poses: list[list[float]] = field(default_factory=list)
     phases: str = ""
     seconds: float = 0.0
+    check_means: list[float] = field(default_factory=list)
+    """The mean P(at goal) of each 360° check the navigator made."""
 
     def to_json(self) -> str:
         return json.dumps({"outcome": asdict(self.outcome), "goal": self.goal,
-                           "poses": self.poses, "phases": self.phases, "seconds": self.seconds})
+                           "poses": self.poses, "phases": self.phases, "seconds": self.seconds,
+                           "check_means": self.check_means})
 
     @classmethod
     def from_json(cls, line: str) -> Record:
         data = json.loads(line)
         return cls(Outcome(**data["outcome"]), data["goal"], data["poses"], data["phases"],
-                   data["seconds"])
+                   data["seconds"], data["check_means"])
 
 
 def goal_key(episode) -> str:
@@ -97,7 +100,7 @@ def run_episode(env: ImageNavEnv, agent, k: int) -> Record:
         heading_error=round(heading * 57.29577951308232, 2),
         nearest_train_goal=ep.nearest_train_goal)
     return Record(outcome, ep.goal.as_array().round(4).tolist(), poses, "".join(phases),
-                  time.perf_counter() - start)
+                  time.perf_counter() - start, list(getattr(agent, "check_means", [])))
 
 
 _worker: dict = {}

@@ -131,6 +131,7 @@ class Navigator(Agent):
         self.first = True
         self.pending: list[Action] = []  # the alignment's turns and the final done, reversed
         self.probabilities: list[float] = []
+        self.check_means: list[float] = []  # each 360° check's mean P(at goal), for the record
         self.cooldown = 0
 
     @torch.no_grad()
@@ -153,7 +154,9 @@ class Navigator(Agent):
             self.probabilities.append(self.p_goal(current))
             if len(self.probabilities) < self.turns_per_circle:
                 return int(Action.LEFT)
-            accepted = sum(self.probabilities) / len(self.probabilities) > self.config.check_accept
+            mean = sum(self.probabilities) / len(self.probabilities)
+            self.check_means.append(round(mean, 4))
+            accepted = mean > self.config.check_accept
             self.probabilities = []
             if accepted:
                 return self.finish(current)
