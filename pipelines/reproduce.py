@@ -24,7 +24,7 @@ from pathlib import Path
 
 from pano_dataset.build.config import lerobot_home
 from pano_dataset.cli import main as dataset_main
-from pano_dataset.scenes import env_names
+from pano_dataset.scenes import env_name, env_names
 from pano_policy.cli import main as policy_main
 from pano_policy.evaluation.report import comparison_table, markdown_table, write_text
 from pano_policy.evaluation.run import eval_home
@@ -34,9 +34,11 @@ VARIANTS = ("loc", "no-loc")
 
 
 def commands(env: str, args: argparse.Namespace) -> list[tuple[str, str, list[str]]]:
-    """(stage, tool, argv) of one environment, in order."""
+    """(stage, tool, argv) of one environment (a built-in name or a file to import), in
+    order: the build takes the file, the rest its dataset name."""
+    name = env_name(env)
     common = ["--data", str(args.data)]
-    evals = ["eval", "--env", env, *common, "--out", str(args.evals), "--episodes",
+    evals = ["eval", "--env", name, *common, "--out", str(args.evals), "--episodes",
              str(args.episodes), "--no-progress"]
     if args.workers:
         evals += ["--workers", str(args.workers)]
@@ -44,7 +46,7 @@ def commands(env: str, args: argparse.Namespace) -> list[tuple[str, str, list[st
         evals += ["--max-steps", str(args.max_steps)]
     runs = [("build", "pano-dataset", ["build", "--env", env, "--preset", args.preset,
                                        "--out", str(args.data)]),
-            ("train", "pano-policy", ["train", "--model", "all", "--env", env, "--preset",
+            ("train", "pano-policy", ["train", "--model", "all", "--env", name, "--preset",
                                       args.preset, *common, "--out", str(args.models),
                                       "--no-progress"]),
             ("eval expert", "pano-policy", [*evals, "--agent", "expert"])]
@@ -63,7 +65,8 @@ def run(tool: str, argv: list[str]) -> None:
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--env", required=True,
-                   help=f"an environment, or all ({', '.join(env_names())})")
+                   help=f"an environment (a built-in name or a mesh / ROS map file to import), "
+                        f"or all ({', '.join(env_names())})")
     p.add_argument("--preset", default="default", help="tiny, default or paper")
     p.add_argument("--episodes", type=int, default=400)
     p.add_argument("--workers", type=int, help="evaluation workers (default: every core)")
@@ -76,8 +79,9 @@ def main(argv: list[str] | None = None) -> int:
     args = p.parse_args(argv)
     envs = env_names() if args.env == "all" else [args.env]
     lines, timings, results = [], [], {}
-    for env in envs:
-        for stage, tool, cmd in commands(env, args):
+    for source in envs:
+        env = env_name(source)
+        for stage, tool, cmd in commands(source, args):
             print(f"== {env}: {stage}: {tool} {shlex.join(cmd)}", file=sys.stderr, flush=True)
             start = time.perf_counter()
             run(tool, cmd)
