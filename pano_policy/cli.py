@@ -43,7 +43,10 @@ def cmd_eval(args: argparse.Namespace) -> int:
     spec = AgentSpec(name=args.agent, variant=args.variant,
                      models=Path(args.models or models_home()),
                      policy=Path(args.policy) if args.policy else None,
-                     policy_variant=args.policy_variant, seed=args.seed)
+                     policy_variant=args.policy_variant, seed=args.seed,
+                     config=tuple((k, v) for k, v in (("check_trigger", args.check_trigger),
+                                                      ("check_accept", args.check_accept))
+                                  if v is not None))
     request = EvalRequest(
         env=args.env, data=Path(args.data or lerobot_home() / "pano"), agent=spec,
         out=Path(args.out or eval_home()), episodes=args.episodes, goals=args.goals,
@@ -96,6 +99,12 @@ def build_parser() -> argparse.ArgumentParser:
                                      "goal checker), loc (the true position), policy-done")
     e.add_argument("--policy-variant", help="the pano_nav ablation the navigator drives with "
                                             "(default 5h8g; 5h8g-done for policy-done)")
+    e.add_argument("--check-trigger", type=float,
+                   help="navigator: P(at goal) that starts a 360° check (default 0.99, the "
+                        "paper's)")
+    e.add_argument("--check-accept", type=float,
+                   help="navigator: mean P(at goal) over the check that says done (default "
+                        "0.9, the paper's)")
     e.add_argument("--models", help="models root (default: $PANO_MODELS_HOME, else "
                                     "~/.cache/pano/models)")
     e.add_argument("--policy", help="a LeRobot policy folder, for --agent lerobot")

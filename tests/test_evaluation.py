@@ -280,7 +280,8 @@ def test_the_expert_succeeds_and_the_random_agent_does_not(tiny_build, tmp_path,
     assert s["spl_expert"]["value"] > 0.95 and s["oor"]["value"] >= 1.0
     assert {"episodes.csv", "results.md", "trajectories.png", "episodes.jsonl"} <= {
         p.name for p in run.iterdir()}
-    assert "| expert" in (run / "results.md").read_text()
+    text = (run / "results.md").read_text()
+    assert "| expert" in text and "| nearest training goal | episodes | success |" in text
     assert _eval(data, tmp_path, "--agent", "random", "--episodes", "5") == 0
     random = json.loads((tmp_path / "house2" / "random" / "results.json").read_text())
     assert random["summary"]["success"]["value"] <= 0.4
@@ -307,11 +308,12 @@ def test_a_stopped_run_resumes_with_its_finished_episodes(tiny_build, tmp_path):
 
 def test_the_navigator_runs_with_trained_models(tiny_models, tmp_path):
     data, models = tiny_models
-    for variant in ("no-loc", "loc"):
+    for variant, extra, tag in (("no-loc", [], "navigator-no-loc"), ("loc", [], "navigator-loc"),
+                                ("no-loc", ["--check-accept", "0.5"],
+                                 "navigator-no-loc-check-accept0.5")):
         assert _eval(data, tmp_path, "--models", str(models), "--variant", variant,
-                     "--episodes", "2", "--max-steps", "60") == 0
-        result = json.loads((tmp_path / "house2" / f"navigator-{variant}" / "results.json"
-                             ).read_text())
+                     "--episodes", "2", "--max-steps", "60", *extra) == 0
+        result = json.loads((tmp_path / "house2" / tag / "results.json").read_text())
         assert result["summary"]["steps"]["value"] <= 60
         assert "policy" in result["models"]
 
@@ -327,6 +329,10 @@ def test_bad_input_is_one_line_before_any_work(tiny_models, tmp_path, capsys):
     one_line_error(capsys, [*base, "--variant", "policy-done", "--models", str(models)],
                    "needs its policy", "5h8g-done")
     one_line_error(capsys, [*base, "--episodes", "0"], "--episodes")
+    one_line_error(capsys, [*base, "--check-accept", "1.5", "--models", str(models)],
+                   "--check-accept must be a probability")
+    one_line_error(capsys, [*base, "--agent", "expert", "--check-accept", "0.5"],
+                   "takes no config overrides")
     one_line_error(capsys, [*base, "--env", "house1"], "house1-panoramas")
     # models of another resolution
     other = tmp_path / "other"

@@ -38,12 +38,16 @@ class AgentSpec:
     or 5h8g-done for the policy-done variant)."""
     seed: int = 0
     """Seed of the agent's own random choices (the random agent's)."""
+    config: tuple[tuple[str, float], ...] = ()
+    """Overrides of the agent's own config fields (the navigator's thresholds), as
+    (name, value) pairs; they name the results folder too."""
 
     def tag(self) -> str:
         """The results folder's name: the agent, and its variant where it has one."""
         variant = AGENTS[self.name].resolve_variant(self.variant) if self.name in AGENTS else None
         tag = self.name + (f"-{variant}" if variant else "")
-        return tag + (f"-{self.policy_variant}" if self.policy_variant else "")
+        tag += f"-{self.policy_variant}" if self.policy_variant else ""
+        return tag + "".join(f"-{k.replace('_', '-')}{v:g}" for k, v in self.config)
 
 
 class Agent:
@@ -75,6 +79,9 @@ class Agent:
         """Refuse a spec this agent cannot run before any work (PanoError); return what the
         results should record about it (model hashes, ...)."""
         cls.resolve_variant(spec.variant)
+        if spec.config:
+            raise PanoError(f"agent {cls.name!r} takes no config overrides "
+                            f"({', '.join(k for k, _ in spec.config)})")
         return {}
 
     def __init__(self, spec: AgentSpec, world) -> None:

@@ -20,6 +20,7 @@ TABLE = ["success", "spl", "oor", "spl_expert", "oor_expert", "success_1m", "col
          "timeout_rate", "steps"]
 """The measures of a results table, in its column order."""
 PLOTTED = 12  # episodes drawn in the trajectory grid
+NEAREST_BINS = (0.5, 1.0, 2.0)  # metres: bins of a goal's distance to the nearest training goal
 
 
 def cell(entry: dict | None, digits: int = 3) -> str:
@@ -46,6 +47,19 @@ def markdown_table(rows: list[tuple[str, dict]], env: str | None = None,
             name = "LOC" if variant == "loc" else "no LOC"
             lines.append(f"| paper, Ours ({name}) | "
                          + " | ".join(paper.get(m, "") for m in TABLE) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def by_nearest_goal(records: list) -> str:
+    """Success by the goal's distance to the nearest training goal, as a Markdown table: how
+    the agent does on goals near and far from those it was trained on."""
+    edges = (0.0, *NEAREST_BINS, math.inf)
+    lines = ["| nearest training goal | episodes | success |", "|---|---|---|"]
+    for lo, hi in zip(edges[:-1], edges[1:], strict=True):
+        inside = [r.outcome for r in records if lo <= r.outcome.nearest_train_goal < hi]
+        label = f"{lo:g}–{hi:g} m" if math.isfinite(hi) else f"≥ {lo:g} m"
+        rate = f"{sum(o.success for o in inside) / len(inside):.3f}" if inside else "—"
+        lines.append(f"| {label} | {len(inside)} | {rate} |")
     return "\n".join(lines) + "\n"
 
 
@@ -142,14 +156,16 @@ def write_report(folder: Path, result: dict, records: list, navmap) -> None:
     text = (f"# {result['env']}: {result['agent_tag']}\n\n"
             f"Command: `{result['command']}`\n\n"
             f"Episodes: {result['episodes']['file']} ({result['episodes']['goals']} goals, "
-            f"seed {result['episodes']['seed']}, step limit {result['episodes']['step_limit']}); "
+            f"seed {result['episodes']['seed']}, step limit "
+            f"{', '.join(map(str, result['episodes']['step_limit']))}); "
             f"95 % intervals bootstrapped by goal.\n\n"
             + markdown_table([(label, result["summary"])], result["env"], variants)
             + f"\n{result['throughput']['steps']:,} actions in "
               f"{result['throughput']['seconds']:.0f} s: "
               f"{result['throughput']['steps_per_s']:.0f} actions/s, "
               f"{result['throughput']['episodes_per_min']:.1f} episodes/min "
-              f"({result['workers']} workers).\n\n![trajectories](trajectories.png)\n")
+              f"({result['workers']} workers).\n\n"
+            + by_nearest_goal(records) + "\n![trajectories](trajectories.png)\n")
     write_text(folder / "results.md", text)
     trajectory_plots(folder, navmap, records, f"{result['env']}: {result['agent_tag']}")
     write_text(folder / "results.json", json.dumps(result, indent=2, default=str))

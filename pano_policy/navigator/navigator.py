@@ -20,7 +20,7 @@ many 10° steps back (the paper's local alignment). Every turn counts as a step.
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from pathlib import Path
 
 import torch
@@ -50,6 +50,22 @@ class NavigatorConfig:
     """Metres: LOC says done within this true distance of the goal."""
     align: bool = True
     """Turn to face the goal panorama's first view before done."""
+
+    def __post_init__(self) -> None:
+        for name in ("check_trigger", "check_accept"):
+            value = getattr(self, name)
+            if not isinstance(value, (int, float)) or not 0.0 <= value < 1.0:
+                raise PanoError(f"--{name.replace('_', '-')} must be a probability in [0, 1), "
+                                f"got {value!r}")
+
+    @classmethod
+    def from_overrides(cls, overrides: tuple[tuple[str, float], ...]) -> NavigatorConfig:
+        known = {f.name for f in fields(cls)}
+        unknown = [k for k, _ in overrides if k not in known]
+        if unknown:
+            raise PanoError(f"unknown navigator setting(s) {', '.join(unknown)}; known: "
+                            f"{', '.join(sorted(known))}")
+        return cls(**dict(overrides))
 
 
 def model_folders(models: Path, env: str, variant: str, policy_variant: str | None
@@ -85,6 +101,7 @@ class Navigator(Agent):
     @classmethod
     def check(cls, spec: AgentSpec, world) -> dict:
         variant = cls.resolve_variant(spec.variant)
+        NavigatorConfig.from_overrides(spec.config)
         if spec.models is None:
             raise PanoError("the navigator needs --models (a models root)")
         record = {}
@@ -112,7 +129,7 @@ class Navigator(Agent):
         super().__init__(spec, world)
         from pano_policy.policies.loading import load_model
 
-        self.config = config or NavigatorConfig()
+        self.config = config or NavigatorConfig.from_overrides(spec.config)
         folders = model_folders(spec.models or Path("."), world.env, self.variant,
                                 spec.policy_variant)
         self.policy = policy or load_model(folders["policy"], "pano_nav")
