@@ -26,24 +26,30 @@ from pano_policy.evaluation.world import world_from_dataset
 from pano_policy.training.run import models_home
 
 
-def raw_rate(data: Path, env: str, models: Path, records: dict, frames: int) -> float:
-    """Frames/s of render + encode (batch 1, one thread) of the poses the episodes visited."""
+def raw_rates(data: Path, env: str, models: Path, records: dict, frames: int,
+              threads: int) -> tuple[float, float, float]:
+    """Frames/s of the poses the episodes visited, in this process with ``threads`` torch
+    threads: render + encode (batch 1), render alone, encode alone."""
     import torch
 
     from pano_policy.navigator.navigator import model_folders
     from pano_policy.policies.loading import load_model
 
-    torch.set_num_threads(1)
+    torch.set_num_threads(threads)
     world = world_from_dataset(data, env)
     policy = load_model(model_folders(models, env, "loc", None)["policy"], "pano_nav")
     poses = [Pose2D(*p) for r in records.values() for p in r.poses[:-1]][:frames]
     start = time.perf_counter()
+    rendered = [world.sim.render(pose) for pose in poses]
+    render = time.perf_counter() - start
+    start = time.perf_counter()
     with torch.no_grad():
-        for pose in poses:
-            frame = world.sim.render(pose)
+        for frame in rendered:
             policy.encoder.embed(torch.as_tensor(frame.rgb[None]),
                                  torch.as_tensor(frame.depth[None]))
-    return len(poses) / (time.perf_counter() - start)
+    encode = time.perf_counter() - start
+    n = len(poses)
+    return n / (render + encode), n / render, n / encode
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -69,16 +75,22 @@ def main(argv: list[str] | None = None) -> int:
             rows.append((workers, t["steps"], t["seconds"], t["steps_per_s"],
                          t["episodes_per_min"]))
             records = read_records(out / args.env / spec.tag() / RECORDS)
-        raw = raw_rate(args.data, args.env, args.models, records, args.frames)
+        raw = {t: raw_rates(args.data, args.env, args.models, records, args.frames, t)
+               for t in (1, 2)}
     rss = max(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss,
               resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss) / 1024
     print(f"\n{args.env}, {args.agent} {args.variant}, {args.episodes} episodes\n")
-    print("| workers | actions | seconds | actions/s | episodes/min | raw render+encode "
-          "frames/s (1 process) | harness / raw per worker |")
-    print("|---|---|---|---|---|---|---|")
+    print("| torch threads | render + encode frames/s | render | encode (batch 1) |")
+    print("|---|---|---|---|")
+    for t, (both, render, encode) in raw.items():
+        print(f"| {t} | {both:.0f} | {render:.0f} | {encode:.0f} |")
+    best = raw[1][0]
+    print("\n| workers | actions | seconds | actions/s | episodes/min | harness per worker / "
+          "raw render + encode (1 thread) |")
+    print("|---|---|---|---|---|---|")
     for workers, steps, seconds, sps, epm in rows:
-        print(f"| {workers} | {steps:,} | {seconds:.1f} | {sps:.0f} | {epm:.1f} | {raw:.0f} | "
-              f"{sps / workers / raw:.0%} |")
+        print(f"| {workers} | {steps:,} | {seconds:.1f} | {sps:.0f} | {epm:.1f} | "
+              f"{sps / workers / best:.0%} |")
     print(f"\npeak RSS (largest process) {rss:.0f} MiB")
     return 0
 

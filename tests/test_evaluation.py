@@ -363,3 +363,19 @@ def test_the_docs_gymnasium_example_runs():
     exec(block, namespace)  # noqa: S102 - the docs' own example
     assert namespace["obs"]["goal_rgb"].shape == (8, 64, 64, 3)
     assert "pose" in namespace["info"]
+
+
+def test_the_evaluation_benchmark_runs_on_a_tiny_build(tiny_models, capsys):
+    import importlib.util
+    from pathlib import Path
+
+    data, models = tiny_models
+    path = Path(__file__).resolve().parents[1] / "pipelines" / "bench_eval.py"
+    spec = importlib.util.spec_from_file_location("bench_eval", path)
+    bench = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench)
+    assert bench.main(["--env", "house2", "--data", str(data), "--models", str(models),
+                       "--episodes", "2", "--workers", "1", "--frames", "40",
+                       "--variant", "loc"]) == 0
+    out = capsys.readouterr().out
+    assert "| torch threads | render + encode frames/s |" in out and "peak RSS" in out
