@@ -2,6 +2,7 @@
 LOC, no-LOC) and the report, each stage found up to date when run again."""
 
 import json
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -35,7 +36,9 @@ def test_reproduce_runs_every_stage_and_writes_the_report(tiny_models, tmp_path)
 
 
 def test_the_ablation_trains_and_evaluates_each_row(tiny_models, tmp_path):
-    data, models = tiny_models
+    data, shared = tiny_models
+    models = tmp_path / "models"  # it trains more policies: not into the session's models
+    shutil.copytree(shared, models)
     cmd = [sys.executable, str(ROOT / "pipelines" / "ablation.py"), "--env", "house2",
            "--preset", "tiny", "--episodes", "1", "--max-steps", "30", "--workers", "1",
            "--policies", "1h1g", "5h8g", "5h8g-done", "--data", str(data), "--models",

@@ -28,7 +28,7 @@ def cell(entry: dict | None, digits: int = 3) -> str:
     if not entry or entry.get("value") is None:
         return "—"
     v, lo, hi = entry["value"], entry["low"], entry["high"]
-    d = 1 if abs(v) >= 100 else digits
+    d = 1 if abs(v) >= 10 else digits
     return f"{v:.{d}f} [{lo:.{d}f}, {hi:.{d}f}]"
 
 
