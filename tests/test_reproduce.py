@@ -7,6 +7,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).resolve().parents[1]
 
 
@@ -35,6 +37,7 @@ def test_reproduce_runs_every_stage_and_writes_the_report(tiny_models, tmp_path)
     assert (again.stdout + again.stderr).count("up to date") >= 6
 
 
+@pytest.mark.slow
 def test_the_ablation_trains_and_evaluates_each_row(tiny_models, tmp_path):
     data, shared = tiny_models
     models = tmp_path / "models"  # it trains more policies: not into the session's models
