@@ -8,7 +8,7 @@ import shutil
 import signal
 import subprocess
 import sys
-import time
+import threading
 from pathlib import Path
 
 import numpy as np
@@ -131,11 +131,15 @@ def test_a_killed_training_resumes_from_its_last_epoch(trained, tmp_path):
             "--no-progress", "--device", "cpu"]
     proc = subprocess.Popen(_cli(*args), stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                             text=True, env={**os.environ, "OMP_NUM_THREADS": "1"})
-    deadline = time.monotonic() + 240
     work = tmp_path / ".work" / "pano"
-    while time.monotonic() < deadline and not list(work.glob("*/epoch-0003")) \
-            and not list(work.glob("*/epoch-00[1-9]*")):
-        time.sleep(0.05)
+    # an epoch's line is printed once its checkpoint is whole and the older ones are gone:
+    # interrupt after the third (polling the folder raced the checkpoint's rotation)
+    watchdog = threading.Timer(240, proc.kill)
+    watchdog.start()
+    for line in proc.stdout:
+        if line.startswith("epoch 3/"):
+            break
+    watchdog.cancel()
     proc.send_signal(signal.SIGINT)
     proc.communicate(timeout=120)
     (ckpt,) = [p for p in work.glob("*/epoch-*") if not p.name.endswith(".partial")]
