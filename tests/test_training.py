@@ -33,8 +33,13 @@ def _train(data, out, *extra):
 
 
 @pytest.fixture(scope="module")
-def trained(tiny_models):
-    return tiny_models
+def trained(tiny_build, tmp_path_factory):
+    """This module's own models (its tests train more into the same root, and a kill test
+    needs a root no other module has touched)."""
+    data = tiny_build["panoramas"].parent
+    out = tmp_path_factory.mktemp("models")
+    assert _train(data, out, "--model", "all") == 0
+    return data, out
 
 
 def _folder(out, name):
