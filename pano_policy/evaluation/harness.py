@@ -11,6 +11,7 @@ finished run has ``results.json``.
 from __future__ import annotations
 
 import json
+import math
 import time
 from collections.abc import Iterator
 from concurrent.futures import ProcessPoolExecutor, as_completed
@@ -19,6 +20,7 @@ from pathlib import Path
 
 from pano_dataset.errors import PanoError
 from pano_dataset.hashing import file_sha256, json_sha256
+from pano_dataset.sim.pose import wrap_angle
 from pano_policy.evaluation.agents import AgentSpec, agent_class, make_agent
 from pano_policy.evaluation.env import ImageNavEnv
 from pano_policy.evaluation.episodes import EpisodeSet
@@ -89,15 +91,14 @@ def run_episode(env: ImageNavEnv, agent, k: int) -> Record:
         obs, _, terminated, truncated, info = env.step(action)
         poses.append(info["pose"].round(4).tolist())
     ep = env.episode
-    heading = abs((float(info["pose"][2]) - ep.goal.yaw + 3.141592653589793)
-                  % 6.283185307179586 - 3.141592653589793)
+    heading = abs(wrap_angle(float(info["pose"][2]) - ep.goal.yaw))
     outcome = Outcome(
         episode_id=ep.episode_id, goal=goal_key(ep), called_done=info["called_done"],
         distance=float(info["distance_to_goal"]), collided=bool(info["collided"]),
         steps=int(info["steps"]), step_limit=int(info["step_limit"]),
         path_length=float(info["path_length"]), geodesic=ep.geodesic,
         expert_length=ep.expert_length, checks=int(getattr(agent, "checks", 0)),
-        heading_error=round(heading * 57.29577951308232, 2),
+        heading_error=round(math.degrees(heading), 2),
         nearest_train_goal=ep.nearest_train_goal)
     return Record(outcome, ep.goal.as_array().round(4).tolist(), poses, "".join(phases),
                   time.perf_counter() - start, list(getattr(agent, "check_means", [])))

@@ -13,7 +13,7 @@ from __future__ import annotations
 import os
 import sys
 import time
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 from pano_dataset.build.config import check_count, default_workers
@@ -143,7 +143,7 @@ def evaluate(request: EvalRequest) -> dict:
     outcomes = [records[k].outcome for k in sorted(records)]
     result = {
         "env": request.env, "agent": request.agent.name, "agent_tag": request.agent.tag(),
-        "spec": {**asdict(replace(request.agent)), "models": str(request.agent.models),
+        "spec": {**asdict(request.agent), "models": str(request.agent.models),
                  "policy": str(request.agent.policy)},
         "models": agent_record, "command": request.command, "workers": workers,
         "episodes": {"file": str(path), "count": n, "goals": episodes.goals,

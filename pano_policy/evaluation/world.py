@@ -18,6 +18,7 @@ from pano_dataset.expert.trajectories import ExpertError, expert_trajectories
 from pano_dataset.format.manifest import EPISODES, read_manifest
 from pano_dataset.scenes import ImportOptions, SceneLike, env_name, open_env
 from pano_dataset.sim.navmap import NavMap
+from pano_dataset.sim.pose import Pose2D
 from pano_dataset.sim.robot import RobotConfig
 from pano_dataset.sim.simulator import Simulator
 from pano_policy.evaluation.episodes import (
@@ -108,8 +109,6 @@ def read_goal_set(root: Path) -> tuple[GoalSet, dict]:
                         f"goals apart from); build it with pano-dataset build --env "
                         f"{root.name.removesuffix('-' + PANORAMAS)}")
     rows = pq.read_table(root / EPISODES).to_pylist()
-    from pano_dataset.sim.pose import Pose2D
-
     goals = [Goal(int(r["goal_index"]), Pose2D(r["goal_x"], r["goal_y"], r["goal_yaw"]),
                   r["split"]) for r in rows]
     return GoalSet(goals, manifest["content_sha256"]), manifest
