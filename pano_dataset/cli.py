@@ -111,6 +111,9 @@ def cmd_build(args: argparse.Namespace) -> int:
     for key in ("goals", "episodes", "views", "pairs", "resolution"):
         if getattr(args, key) is not None:
             values[key] = getattr(args, key)
+    if args.executor == "ray" and args.workers is not None:
+        raise PanoError("--workers applies to --executor pool; on Ray the cluster's CPUs (over "
+                        "--cpus-per-task) decide how many jobs run at once")
     if args.license is not None and scene.source is None:
         raise PanoError(f"--license applies to imported files only, not to the built-in "
                         f"{args.env!r}")
@@ -119,6 +122,8 @@ def cmd_build(args: argparse.Namespace) -> int:
         renderer=resolve_renderer(args.renderer), robot=_robot(args.robot), raw=not args.no_raw,
         out=Path(args.out) if args.out else None, repo_prefix=args.repo_prefix,
         workers=default_workers() if args.workers is None else args.workers,
+        executor=args.executor, ray_address=args.ray_address,
+        cpus_per_task=1.0 if args.cpus_per_task is None else args.cpus_per_task,
         overwrite=args.overwrite,
         command=" ".join(["pano-dataset", *map(shlex.quote, sys.argv[1:])]),
         source=scene.source["path"] if scene.source else None, import_options=options,
@@ -267,6 +272,14 @@ def build_parser() -> argparse.ArgumentParser:
                    "$HF_LEROBOT_HOME/<prefix>/<env>-<kind>/")
     p.add_argument("--repo-prefix", default="pano", help="namespace of the repo ids")
     p.add_argument("--workers", type=int, help="worker processes (default: all cores)")
+    p.add_argument("--executor", default="pool",
+                   help="where the shard jobs run: pool (processes on this machine, the "
+                   "default) or ray (a Ray cluster; pip install 'pano[ray]'; "
+                   "docs/scale-out.md)")
+    p.add_argument("--ray-address", help="with --executor ray: auto (the cluster `ray start` "
+                   "made here) or HOST:PORT of its head; default: start a local Ray")
+    p.add_argument("--cpus-per-task", type=float,
+                   help="with --executor ray: CPUs each shard job reserves (default 1)")
     p.add_argument("--robot", help="robot config file (JSON/YAML with RobotConfig fields)")
     p.add_argument("--renderer", default="auto", help="auto | tiny | egl")
     p.add_argument("--no-raw", action="store_true",

@@ -59,6 +59,19 @@ def tiny_build():
 
 
 @pytest.fixture(scope="session")
+def resumable_reference(tmp_path_factory):
+    """``helpers.RESUMABLE_BUILD`` on the process pool, never interrupted: its output
+    folder."""
+    from helpers import RESUMABLE_BUILD
+
+    from pano_dataset.cli import main
+
+    out = tmp_path_factory.mktemp("reference")
+    assert main([*RESUMABLE_BUILD, "--out", str(out), "--workers", "2"]) == 0
+    return out
+
+
+@pytest.fixture(scope="session")
 def tiny_models(tiny_build, tmp_path_factory):
     """The three models trained (tiny preset) on the tiny house2 build: (data, models root)."""
     from pano_policy.cli import main

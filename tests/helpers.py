@@ -2,9 +2,20 @@
 columns) and checking the CLI's one-line errors."""
 
 import json
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
 
 import pyarrow as pa
 import pyarrow.parquet as pq
+import pytest
+
+# a build of 8 trajectories shards: when the first is finished several are still to come, so
+# an interruption lands mid-build even when a test's polling runs late on a loaded machine
+RESUMABLE_BUILD = ["build", "--env", "house2", "--preset", "tiny", "--goals", "8",
+                   "--episodes", "80"]
 
 
 def episodes(root):
@@ -32,3 +43,23 @@ def one_line_error(capsys, args, *needles, main=None):
     assert len(err) == 1 and "Traceback" not in err[0], err
     for needle in needles:
         assert needle in err[0], err[0]
+
+
+def start_build(out: Path, *extra: str) -> subprocess.Popen:
+    """``RESUMABLE_BUILD`` into ``out`` in a process of its own (``extra``: more flags)."""
+    return subprocess.Popen([sys.executable, "-m", "pano_dataset.cli", *RESUMABLE_BUILD,
+                             "--out", str(out), *extra], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, env={**os.environ})
+
+
+def wait_mid_shard(proc: subprocess.Popen, staging: Path, seconds: float = 24) -> None:
+    """Until at least one trajectories shard is finished and another is being written."""
+    deadline = time.monotonic() + seconds
+    while time.monotonic() < deadline:
+        finished = list((staging / "pano" / "shards").glob("*.json"))
+        if finished and list(staging.glob("data/*/*.parquet.partial")):
+            return
+        if proc.poll() is not None:
+            pytest.fail(f"the build ended before it could be interrupted: {proc.stderr.read()}")
+        time.sleep(0.02)
+    pytest.fail(f"no shard finished in {seconds:.0f} s")

@@ -10,26 +10,22 @@ import time
 from pathlib import Path
 
 import pytest
+from helpers import RESUMABLE_BUILD as ARGS
+from helpers import start_build, wait_mid_shard
 
 from pano_dataset.build.kinds import KINDS
 from pano_dataset.build.staging import locked
 from pano_dataset.cli import main
-
-# 8 trajectories shards: when the first is finished, several are still to come, so the
-# interruption lands mid-build even when the test's polling runs late on a loaded machine
-ARGS = ["build", "--env", "house2", "--preset", "tiny", "--goals", "8", "--episodes", "80"]
 
 
 def content(root: Path) -> str:
     return json.loads((root / "pano" / "manifest.json").read_text())["content_sha256"]
 
 
-@pytest.fixture(scope="module")
-def reference(tmp_path_factory) -> Path:
+@pytest.fixture
+def reference(resumable_reference) -> Path:
     """The same build, never interrupted."""
-    out = tmp_path_factory.mktemp("reference")
-    assert main([*ARGS, "--out", str(out), "--workers", "2"]) == 0
-    return out
+    return resumable_reference
 
 
 def _children(pid: int) -> list[int]:
@@ -39,30 +35,12 @@ def _children(pid: int) -> list[int]:
     return kids
 
 
-def _start(out: Path) -> subprocess.Popen:
-    return subprocess.Popen([sys.executable, "-m", "pano_dataset.cli", *ARGS, "--out", str(out),
-                             "--workers", "2"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True, env={**os.environ})
-
-
-def _wait_mid_shard(proc: subprocess.Popen, staging: Path) -> None:
-    """Until at least one trajectories shard is finished and another is being written."""
-    for _ in range(1200):
-        finished = list((staging / "pano" / "shards").glob("*.json"))
-        if finished and list(staging.glob("data/*/*.parquet.partial")):
-            return
-        if proc.poll() is not None:
-            pytest.fail(f"the build ended before it could be interrupted: {proc.stderr.read()}")
-        time.sleep(0.02)
-    pytest.fail("no shard finished in 24 s")
-
-
 @pytest.mark.parametrize("how", ["kill a worker", "ctrl-c", "kill the build"])
 def test_an_interrupted_build_resumes_and_equals_an_uninterrupted_one(tmp_path, reference,
                                                                       capsys, how):
-    proc = _start(tmp_path)
+    proc = start_build(tmp_path, "--workers", "2")
     staging = tmp_path / ".house2-trajectories.partial"
-    _wait_mid_shard(proc, staging)
+    wait_mid_shard(proc, staging)
     if how == "kill a worker":
         os.kill(_children(proc.pid)[0], signal.SIGKILL)
     else:

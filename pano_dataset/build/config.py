@@ -7,6 +7,7 @@ which fields its data depends on (its part of the config hash) and checks the fi
 
 from __future__ import annotations
 
+import importlib.util
 import os
 import re
 from dataclasses import asdict, dataclass, field
@@ -18,6 +19,7 @@ from ..expert.goals import split_counts
 from ..scenes.sources import ImportOptions
 from ..sim.robot import RobotConfig
 from ..sim.simulator import check_resolution
+from .executor import EXECUTORS, RAY_INSTALL
 
 STARTS_PER_GOAL = 10  # presets: trajectories per goal (every goal's field serves its starts)
 REPO_PREFIX = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,95}$")  # a Hugging Face namespace
@@ -103,7 +105,16 @@ class BuildConfig:
     repo_prefix: str = "pano"
     """Namespace of the repo ids (``<prefix>/<env>-<kind>``)."""
     workers: int = 1
-    """Worker processes."""
+    """Jobs at once: the pool's worker processes (with Ray: the cluster's CPUs over
+    ``cpus_per_task``, set once connected)."""
+    executor: str = "pool"
+    """Where the jobs run: ``pool`` (processes on this machine) or ``ray`` (a Ray cluster);
+    ``executor.EXECUTORS``."""
+    ray_address: str | None = None
+    """``--ray-address``: ``auto`` or ``HOST:PORT`` of a running cluster; None starts a local
+    Ray."""
+    cpus_per_task: float = 1.0
+    """CPUs Ray reserves for each job (``--cpus-per-task``)."""
     overwrite: bool = False
     """Replace roots that hold data of another config."""
     command: str = ""
@@ -127,6 +138,17 @@ class BuildConfig:
                             "'-', '_' or '.' (a Hugging Face namespace)")
         if not isinstance(self.workers, int) or self.workers < 1:
             raise PanoError(f"--workers must be a positive integer, got {self.workers!r}")
+        if self.executor not in EXECUTORS:
+            raise PanoError(f"unknown executor {self.executor!r}; choose one of "
+                            f"{', '.join(EXECUTORS)}")
+        if self.executor == "ray" and importlib.util.find_spec("ray") is None:
+            raise PanoError(f"--executor ray needs Ray: {RAY_INSTALL}")
+        if self.executor != "ray" and (self.ray_address is not None or self.cpus_per_task != 1):
+            raise PanoError("--ray-address and --cpus-per-task apply to --executor ray")
+        if isinstance(self.cpus_per_task, bool) or not isinstance(
+                self.cpus_per_task, int | float) or not self.cpus_per_task > 0:
+            raise PanoError(f"--cpus-per-task must be a positive number, got "
+                            f"{self.cpus_per_task!r}")
 
     def scene_content(self) -> dict:
         """What every kind's data depends on: the scene, the robot, the camera, the seed."""

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import os
+import socket
 import time
 from collections import Counter
 from collections.abc import Iterable
@@ -76,7 +77,8 @@ def write_shard(config: BuildConfig, shard: Shard, staging: Path, features: dict
         files[path.relative_to(staging).as_posix()] = {"size": path.stat().st_size,
                                                        "sha256": file_sha256(path)}
     record = {"shard": shard.to_dict(), "episodes": records, "rows": rows, "files": files,
-              "rejections": dict(rejections), "seconds": time.perf_counter() - t0}
+              "rejections": dict(rejections), "seconds": time.perf_counter() - t0,
+              "node": socket.gethostname()}
     write_record(staging, shard, record)
     return summary(record)
 

@@ -15,22 +15,26 @@ from __future__ import annotations
 import collections
 import concurrent.futures
 import contextlib
+import dataclasses
 import json
 import math
+import os
 import signal
+import socket
 import threading
 import time
-from concurrent.futures.process import BrokenProcessPool
+import uuid
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from .. import __version__
 from ..errors import PanoError
 from ..format.card import write_card
 from ..format.manifest import read_manifest, write_episodes, write_manifest, write_scene
 from ..sizes import dir_size, human_size
 from .config import BuildConfig, generator_info
 from .estimate import check_disk, estimate, log_estimate
-from .executor import Executor, LocalExecutor
+from .executor import LOST, Executor, LocalExecutor, open_executor
 from .kinds import DatasetKind, config_content, config_sha256, kinds_for, run_shard
 from .room import check_build
 from .shards import finished_shards, record_path
@@ -58,6 +62,8 @@ class KindResult:
     rows: list = field(default_factory=list)  # pano/episodes.parquet's
     size: int = 0
     seconds: float = 0.0  # worker seconds (kinds share the workers: frames/s is per worker)
+    nodes: dict = field(default_factory=dict)  # frames written in this run, by machine
+    workers: int = 0  # jobs that ran at once
 
 
 def plan_kinds(config: BuildConfig) -> list[KindPlan]:
@@ -123,10 +129,11 @@ def reference(root: Path) -> dict:
 
 
 def _assemble(config: BuildConfig, plan: KindPlan, staging: Path, shards: int,
-              seconds: float) -> KindResult:
+              seconds: float, nodes: dict[str, int]) -> KindResult:
     """Write a kind's metadata and pano's files from its shards' records (read back from the
     staging folder one at a time), the dataset card, then the manifest (last), and make the
-    staging folder the root. ``seconds``: the worker time its shards took."""
+    staging folder the root. ``seconds``: the worker time its shards took; ``nodes``: the
+    frames each machine wrote in this run."""
     from ..format.writer import write_meta
 
     kind, root = plan.kind, plan.root
@@ -167,7 +174,7 @@ def _assemble(config: BuildConfig, plan: KindPlan, staging: Path, shards: int,
     write_manifest(staging, manifest, files, skip=BOOKKEEPING)
     finish(staging, root)
     return KindResult(kind.name, root, "built", len(rows), frames, manifest["counts"], rows,
-                      dir_size(root), seconds)
+                      dir_size(root), seconds, nodes, config.workers)
 
 
 class _Build:
@@ -192,6 +199,7 @@ class _Build:
                         dynamic_ncols=True, delay=0.5)
         self.bar.update(sum(d[kind.progress] for d in self.done.values()))
         self.frames = sum(d["frames"] for d in self.done.values())
+        self.nodes: collections.Counter = collections.Counter()  # this run's frames by machine
         self.inflight: collections.deque = collections.deque()
         self.t0 = time.time()
 
@@ -217,13 +225,23 @@ class _Build:
             self.done[n] = d = _result(future.result)  # the shard's summary
             self.bar.update(d[self.plan.kind.progress])
             self.frames += d["frames"]
-            elapsed = max(time.time() - self.t0, 1e-9)
-            self.bar.set_postfix_str(f"{self.frames / elapsed:.0f} frames/s", refresh=False)
+            self.nodes[d["node"]] += d["frames"]
+            self.bar.set_postfix_str(_rates(self.nodes, time.time() - self.t0), refresh=False)
 
     def assemble(self) -> KindResult:
         self.bar.close()
         return _assemble(self.config, self.plan, self.staging, self.shards,
-                         sum(d["seconds"] for d in self.done.values()))
+                         sum(d["seconds"] for d in self.done.values()), dict(self.nodes))
+
+
+def _rates(nodes: dict[str, int], seconds: float) -> str:
+    """Frames/s of this run over ``seconds`` of wall time, and each machine's where there are
+    several."""
+    seconds = max(seconds, 1e-9)
+    text = f"{sum(nodes.values()) / seconds:.0f} frames/s"
+    if len(nodes) > 1:
+        text += " (" + ", ".join(f"{n} {f / seconds:.0f}" for n, f in sorted(nodes.items())) + ")"
+    return text
 
 
 @contextlib.contextmanager
@@ -255,7 +273,7 @@ def _run(config: BuildConfig, plans: list[KindPlan], ex: Executor, log,
     soon as its shards are in and the kinds it refers to are written."""
     results: dict[str, KindResult] = {p.kind.name: KindResult(p.kind.name, p.root, "up to date")
                                       for p in plans if p.action == "up to date"}
-    window = 4 * config.workers
+    window = 4 * ex.workers
     builds = {p.kind.name: _Build(config, p, ex, window, log)
               for p in plans if p.action != "up to date"}
     while len(results) < len(plans):
@@ -278,7 +296,7 @@ def _result(get):
     """``get()``, with a worker that died said in one line."""
     try:
         return get()
-    except BrokenProcessPool:
+    except LOST:
         raise PanoError("a worker process died (killed, or out of memory?); the finished "
                         "shards are kept: run the same command again to resume") from None
 
@@ -299,12 +317,61 @@ def build(config: BuildConfig, dry_run: bool = False, log=print) -> list[KindRes
             log_estimate(config, estimate(config, ex, [p.kind for p in plans]), log)
         return []
     # every root the build reads or writes: trajectories and pairs refer to their panoramas
-    with locked([p.root for p in plans]), LocalExecutor(config.workers) as ex, \
+    with locked([p.root for p in plans]), open_executor(config) as ex, \
             _interrupts() as interrupted:
+        config = dataclasses.replace(config, workers=ex.workers)
+        with _check_file(todo[0].root.parent) as (path, token):
+            ex.check_nodes(node_problems, config, __version__, str(path), token)
         est = estimate(config, ex, [p.kind for p in todo])
         log_estimate(config, est, log)
         check_disk(todo[0].root, sum(est.bytes.values()))
         return _run(config, plans, ex, log, interrupted)
+
+
+@contextlib.contextmanager
+def _check_file(folder: Path):
+    """A file with a random token in ``folder`` (the build's output folder) while the nodes
+    are checked: a node that reads the token back sees the folder the driver writes."""
+    token = uuid.uuid4().hex
+    path = folder / f".pano-check-{token}"
+    path.write_text(token)
+    try:
+        yield path, token
+    finally:
+        path.unlink(missing_ok=True)
+
+
+def node_problems(config: BuildConfig, version: str, check_file: str, token: str
+                  ) -> str | None:
+    """What this machine lacks to run the build's jobs (None: nothing): the driver's pano
+    version, the output folder (jobs write their shards there and the driver reads them, so it
+    must be one shared filesystem), and the scene (a built-in is generated; an imported file
+    must be at its path with the same content)."""
+    problems = []
+    if __version__ != version:
+        problems.append(f"it runs pano {__version__}, the driver {version}")
+    path = Path(check_file)
+    try:
+        seen = path.read_text() == token
+    except OSError:
+        seen = False
+    if not seen:
+        problems.append(f"it does not see {path.parent} (the build writes there: put it on a "
+                        "filesystem every node mounts at the same path)")
+    else:
+        probe = path.with_name(f"{path.name}-{socket.gethostname()}-{os.getpid()}")
+        try:
+            probe.write_text(token)
+            probe.unlink()
+        except OSError as exc:
+            problems.append(f"it cannot write into {path.parent} ({exc.strerror})")
+    try:
+        scene_and_map(config)
+    except PanoError as exc:
+        problems.append(str(exc))
+    except OSError as exc:
+        problems.append(f"it cannot read the scene {config.source or config.env}: {exc}")
+    return "; ".join(problems) or None
 
 
 def summary_lines(config: BuildConfig, results: list[KindResult], seconds: float
@@ -325,8 +392,15 @@ def summary_lines(config: BuildConfig, results: list[KindResult], seconds: float
     built = [r for r in results if r.status == "built"]
     if built:
         frames = sum(r.frames for r in built)
+        workers = max(r.workers for r in built)
         lines.append(f"built {len(built)} dataset(s): {frames:,} frames, "
                      f"{human_size(sum(r.size for r in built))} in {seconds:.0f} s "
-                     f"({frames / max(seconds, 1e-9):.0f} frames/s, {config.workers} "
-                     "worker(s))")
+                     f"({frames / max(seconds, 1e-9):.0f} frames/s, {workers} worker(s))")
+        nodes = collections.Counter()
+        for r in built:
+            nodes.update(r.nodes)
+        if nodes:
+            lines.append(f"per machine ({len(nodes)}): " + ", ".join(
+                f"{n} {f:,} frames, {f / max(seconds, 1e-9):.0f} frames/s"
+                for n, f in sorted(nodes.items())))
     return lines

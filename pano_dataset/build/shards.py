@@ -95,8 +95,8 @@ def finished_shards(staging: Path) -> dict[int, dict]:
 
 
 def summary(record: dict) -> dict:
-    """What the main process keeps of a shard: its files, episodes, frames and the worker
-    seconds it took (planning included)."""
+    """What the main process keeps of a shard: its files, episodes, frames, the worker
+    seconds it took (planning included) and the machine that wrote it."""
     return {"files": sorted(record["files"]), "episodes": len(record["episodes"]),
             "frames": sum(e["length"] for e in record["episodes"]),
-            "seconds": record["seconds"]}
+            "seconds": record["seconds"], "node": record.get("node", "?")}
