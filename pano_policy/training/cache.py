@@ -5,7 +5,7 @@ dataset root is ``<cache>/embeddings/<key>/embeddings.npy`` (float16, (frames, D
 order), keyed by the autoencoder's hash and the dataset's content hash: a changed autoencoder
 or dataset gets a new key, so a stale cache is never read. It is written to a ``.partial``
 folder and renamed when complete, and read memory-mapped (the paper preset's caches are tens
-of GB).
+of GB). Under several training processes the main one computes it and the others read it.
 """
 
 from __future__ import annotations
@@ -21,7 +21,7 @@ from pano_dataset.errors import PanoError
 from pano_dataset.hashing import json_sha256
 from pano_dataset.paths import cache_dir
 from pano_policy.policies.encoder import Encoder
-from pano_policy.training.data import Source, background
+from pano_policy.training.data import Source, background, built_once
 
 CACHE_FORMAT = 1
 DTYPE = np.float16  # half the disk and page cache of float32; the heads train in float32
@@ -39,10 +39,10 @@ def cache_folder(autoencoder_sha256: str, source: Source) -> Path:
 def embeddings(source: Source, encoder: Encoder, autoencoder_sha256: str,
                progress: bool = True) -> np.ndarray:
     """(frames, D) float16 embeddings of ``source`` by ``encoder``, memory-mapped (privately:
-    the file is never written through it)."""
+    the file is never written through it); computed by one process however many train."""
     folder = cache_folder(autoencoder_sha256, source)
-    if not (folder / "meta.json").is_file():
-        _encode_into(source, encoder, autoencoder_sha256, folder, progress)
+    built_once(folder / "meta.json",
+               lambda: _encode_into(source, encoder, autoencoder_sha256, folder, progress))
     return _read(folder, source, autoencoder_sha256, encoder.config.embedding_dim)
 
 

@@ -12,7 +12,7 @@ import json
 import queue
 import shutil
 import threading
-from collections.abc import Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -110,6 +110,16 @@ def background(items: Iterable, ahead: int = 2) -> Iterator:
         yield item
 
 
+def built_once(done: Path, build: Callable[[], None]) -> None:
+    """``build()`` unless ``done`` exists: a cache written once however many processes train
+    (accelerate's): the main process builds it while the others wait, then they find it."""
+    from accelerate import PartialState
+
+    with PartialState().main_process_first():
+        if not done.is_file():
+            build()
+
+
 def open_source(root: Path, kind: str) -> Source:
     """The finished root at ``root``, which must hold ``kind``; a clear error otherwise."""
     manifest = read_manifest(root)
@@ -150,8 +160,7 @@ def decoded(source: Source, progress: bool = True) -> Frames:
     """The root's frames decoded once into ``<cache>/frames/<content hash>/`` (written to a
     ``.partial`` folder and renamed when complete), then memory-mapped."""
     folder = cache_dir() / "frames" / source.content_sha256
-    if not (folder / "done.json").is_file():
-        _decode_into(source, folder, progress)
+    built_once(folder / "done.json", lambda: _decode_into(source, folder, progress))
     return Frames(np.load(folder / "rgb.npy", mmap_mode="r"),
                   np.load(folder / "depth.npy", mmap_mode="r"))
 

@@ -1,10 +1,14 @@
-"""One model's training: epochs on ``accelerate.Accelerator`` (CPU or GPU alike, and more
-processes when launched so), a checkpoint after every epoch, the best epoch on the test split
-kept, and an interrupted run resumed from its last checkpoint.
+"""One model's training: epochs on ``accelerate.Accelerator`` (CPU or GPU alike, and
+data-parallel over several processes when launched so), a checkpoint after every epoch, the
+best epoch on the test split kept, and an interrupted run resumed from its last checkpoint.
 
 The work folder holds ``epoch-NNNN/`` (accelerate's state: weights, optimiser, RNG, plus
 ``history.json``; only the last is kept) and ``best.safetensors``. Each is written under a
 ``.partial`` name and renamed when complete, so a kill leaves the previous epoch intact.
+
+Under several processes the batches are the same as in one (``batches``): each process trains
+on its share of every batch. The main process alone evaluates, writes the work folder and
+prints; the others wait for it.
 """
 
 from __future__ import annotations
@@ -19,6 +23,7 @@ from pathlib import Path
 import numpy as np
 import torch
 from accelerate import Accelerator
+from accelerate.utils import broadcast_object_list, send_to_device
 from safetensors.torch import load_file, save_file
 from torch import nn
 
@@ -43,15 +48,16 @@ def accelerator_for(device: str) -> Accelerator:
     return Accelerator(cpu=device == "cpu" or (device == "auto" and not torch.cuda.is_available()))
 
 
-def batches(indices: np.ndarray, batch_size: int, rng: np.random.Generator, rank: int = 0,
-            world: int = 1) -> Iterator[np.ndarray]:
-    """A shuffled pass over ``indices`` in batches; each process gets its own share (all
-    batches have ``batch_size`` examples but the last; a lone example is dropped, as
-    BatchNorm cannot train on one)."""
-    order = rng.permutation(indices)[rank::world]
+def batches(indices: np.ndarray, batch_size: int, rng: np.random.Generator, world: int = 1
+            ) -> Iterator[np.ndarray]:
+    """A shuffled pass over ``indices`` in batches of ``batch_size`` (the last one smaller),
+    the same whatever the number of processes ``world``: process ``rank`` trains on
+    ``batch[rank::world]``, so all take the same steps. A last batch with fewer than two
+    examples per process is dropped (BatchNorm cannot train on one)."""
+    order = rng.permutation(indices)
     for at in range(0, len(order), batch_size):
         chunk = order[at:at + batch_size]
-        if len(chunk) > 1:
+        if len(chunk) >= 2 * world:
             yield chunk
 
 
@@ -82,17 +88,21 @@ class Trainer:
         return self.acc.unwrap_model(self.model)
 
     def resume(self) -> int:
-        """Load the last checkpoint in the work folder: the epochs already done (0 where the
-        checkpoint is past this schedule's epochs: that run starts afresh)."""
+        """Load the last checkpoint in the work folder, every process the same: the epochs
+        already done (0 where the checkpoint is past this schedule's epochs: that run starts
+        afresh)."""
         last = _last_checkpoint(self.work)
-        if last is None:
-            return 0
-        if len(json.loads((last / "history.json").read_text())) > self.schedule.epochs:
-            shutil.rmtree(self.work)
-            return 0
-        self.acc.load_state(str(last))
-        self.history = json.loads((last / "history.json").read_text())
-        return len(self.history)
+        history = json.loads((last / "history.json").read_text()) if last else []
+        if len(history) > self.schedule.epochs:
+            history = []
+            self.acc.wait_for_everyone()  # every process has looked before it goes
+            if self.acc.is_main_process:
+                shutil.rmtree(self.work)
+        elif history:
+            self.acc.load_state(str(last))
+        self.history = history
+        self.acc.wait_for_everyone()  # loaded everywhere before the main process rotates it
+        return len(history)
 
     def best_state(self) -> dict[str, torch.Tensor]:
         return load_file(self.work / BEST)
@@ -104,49 +114,63 @@ class Trainer:
 
     def fit(self, train: Callable[[np.random.Generator, int, int], Iterator[dict]],
             steps: int, evaluate: Callable[[nn.Module], dict], progress: bool = True) -> list[dict]:
-        """Run the remaining epochs: ``train(rng, rank, world)`` yields the batches of one epoch
-        (``steps`` of them, for the bar); ``evaluate(model)`` gives the test metrics, among them
-        ``self.score``. Returns one record per epoch."""
+        """Run the remaining epochs: ``train(rng, rank, world)`` yields this process's batches
+        of one epoch (``steps`` of them, for the bar); ``evaluate(model)`` gives the test
+        metrics, among them ``self.score`` (on the main process). Returns one record per
+        epoch, the same on every process."""
         from tqdm import tqdm
 
-        self.work.mkdir(parents=True, exist_ok=True)
+        acc = self.acc
         for epoch in range(len(self.history) + 1, self.schedule.epochs + 1):
             rng = np.random.default_rng([self.schedule.seed, epoch])
             start = time.perf_counter()
             self.model.train()
             total, count = 0.0, 0
-            bar = tqdm(train(rng, self.acc.process_index, self.acc.num_processes), total=steps,
+            bar = tqdm(train(rng, acc.process_index, acc.num_processes), total=steps,
                        desc=f"epoch {epoch}/{self.schedule.epochs}", unit="batch",
-                       disable=not (progress and self.acc.is_main_process), leave=False)
+                       disable=not (progress and acc.is_main_process), leave=False)
             for batch in bar:
-                loss, _ = self.model(batch)
+                loss, _ = self.model(send_to_device(batch, acc.device))
                 self.optimizer.zero_grad(set_to_none=True)
-                self.acc.backward(loss)
+                acc.backward(loss)
                 self.optimizer.step()
                 total, count = total + loss.item(), count + 1
                 bar.set_postfix(loss=f"{total / count:.4f}")
             bar.close()
-            self.model.eval()
-            with torch.no_grad():
-                metrics = evaluate(self.unwrapped)
-            record = {"epoch": epoch, "train_loss": total / max(count, 1), **metrics,
-                      "seconds": round(time.perf_counter() - start, 2)}
+            # the mean batch loss over every process's batches
+            total, count = acc.reduce(torch.tensor([total, count], dtype=torch.float64,
+                                                   device=acc.device), "sum").tolist()
+            record = None
+            if acc.is_main_process:
+                self.model.eval()
+                with torch.no_grad():
+                    metrics = evaluate(self.unwrapped)
+                record = {"epoch": epoch, "train_loss": total / max(count, 1), **metrics,
+                          "seconds": round(time.perf_counter() - start, 2)}
+            record = broadcast_object_list([record])[0]
             self.history.append(record)
-            if self.acc.is_main_process:
-                self._checkpoint(epoch, record)
-            self.acc.wait_for_everyone()
+            self._checkpoint(epoch, record)
         return self.history
 
     def _checkpoint(self, epoch: int, record: dict) -> None:
-        if self.best() is record:
-            tmp = self.work / (BEST + ".partial")
-            save_file({k: v.contiguous() for k, v in self.unwrapped.state_dict().items()},
-                      str(tmp))
-            tmp.replace(self.work / BEST)
+        """Every process saves its part of accelerate's state (its RNG) into the main
+        process's ``.partial`` folder, which the main process then completes and renames."""
+        main = self.acc.is_main_process
         final = self.work / CHECKPOINT.format(epoch)
         tmp = final.with_name(final.name + ".partial")
-        shutil.rmtree(tmp, ignore_errors=True)
+        if main:
+            self.work.mkdir(parents=True, exist_ok=True)
+            if self.best()["epoch"] == epoch:
+                part = self.work / (BEST + ".partial")
+                save_file({k: v.contiguous() for k, v in self.unwrapped.state_dict().items()},
+                          str(part))
+                part.replace(self.work / BEST)
+            shutil.rmtree(tmp, ignore_errors=True)
+        self.acc.wait_for_everyone()
         self.acc.save_state(str(tmp))
+        self.acc.wait_for_everyone()
+        if not main:
+            return
         (tmp / "history.json").write_text(json.dumps(self.history, indent=1))
         _replace_dir(tmp, final)
         for old in self.work.glob("epoch-*"):

@@ -163,30 +163,39 @@ class Task:
         raise NotImplementedError
 
     def run(self) -> Path:
+        """Train (or resume) and write the model folder; under several processes each trains
+        its share and the main process alone writes and prints."""
+        acc = accelerator_for(self.request.device)
         record = self.record()
         digest = json_sha256(record)
         done = self.folder / TRAINING
         if done.is_file() and json.loads(done.read_text()).get("sha256") == digest:
-            print(f"{self.folder}: up to date")
+            if acc.is_main_process:
+                print(f"{self.folder}: up to date")
             return self.folder
+        if self.schedule.batch_size < 2 * acc.num_processes:
+            raise PanoError(f"--batch-size {self.schedule.batch_size} is split over "
+                            f"{acc.num_processes} processes: it must be at least "
+                            f"{2 * acc.num_processes} (two examples each, for BatchNorm)")
         # the work folder is the same for any number of epochs: a longer run resumes
         unbounded = json_sha256({**record, "schedule": {**record["schedule"], "epochs": None}})
         work = self.request.out / ".work" / self.prefix / f"{self.name()}-{unbounded[:12]}"
         torch.manual_seed(self.schedule.seed)
         model = self.build()
-        trainer = Trainer(model, self.params(model), self.schedule, work,
-                          accelerator_for(self.request.device), self.score,
+        trainer = Trainer(model, self.params(model), self.schedule, work, acc, self.score,
                           self.higher_is_better)
-        if trainer.resume():
+        if trainer.resume() and acc.is_main_process:
             print(f"{self.name()}: resuming after epoch {len(trainer.history)} ({work})")
         history = trainer.fit(self.train_batches, self.steps(), self.evaluate,
                               self.request.progress)
-        best = trainer.best()
-        model.load_state_dict(trainer.best_state())
-        model.eval()
-        self.write(model, history, best, {**record, "sha256": digest,
-                                          "command": self.request.command})
-        shutil.rmtree(work, ignore_errors=True)
+        if acc.is_main_process:
+            model.load_state_dict(trainer.best_state())
+            model.eval()
+            self.write(model, history, trainer.best(),
+                       {**record, "sha256": digest, "command": self.request.command,
+                        "processes": acc.num_processes})
+            shutil.rmtree(work, ignore_errors=True)
+        acc.wait_for_everyone()  # the folder is whole before any process reads it (--model all)
         return self.folder
 
     def params(self, model):
@@ -282,13 +291,13 @@ class AutoencoderTask(Task):
                 DEPTH: torch.from_numpy(self.frames.depth[rows].astype(np.int32))}
 
     def steps(self) -> int:
-        self.frames  # noqa: B018 - decode before the first epoch's bar
+        self.frames  # noqa: B018 - decode before the first epoch's bar, on every process
         return -(-len(self._train) // self.schedule.batch_size)
 
     def train_batches(self, rng, rank, world):
         self.frames  # noqa: B018
-        for rows in batches(self._train, self.schedule.batch_size, rng, rank, world):
-            yield self.batch(rows)
+        for rows in batches(self._train, self.schedule.batch_size, rng, world):
+            yield self.batch(rows[rank::world])
 
     def _reconstructions(self, model, rows: np.ndarray):
         b = self.batch(rows)
@@ -308,7 +317,8 @@ class AutoencoderTask(Task):
             mse = self.evaluate(model)["test_loss"]
             pick = self._test[np.linspace(0, len(self._test) - 1, 8).astype(int)]
             x, y = self._reconstructions(model, pick)
-        figures.reconstruction_grid(x.numpy(), y.numpy(), folder / "reconstructions.png",
+        figures.reconstruction_grid(x.cpu().numpy(), y.cpu().numpy(),
+                                    folder / "reconstructions.png",
                                     f"{self.name()}: test views (top) and reconstructions")
         return {"test_mse": mse, "test_psnr_db": metrics.psnr(mse),
                 "test_views": int(len(self._test)),
@@ -376,24 +386,30 @@ class EmbeddingTask(Task):
         return model.get_optim_params()
 
     def steps(self) -> int:
+        self.tables  # noqa: B018 - embed before the first epoch, on every process
         return -(-len(self.examples.train) // self.schedule.batch_size)
 
     roll_goals = True
     """Train on panoramas rolled to a random first view (``Examples.gather``)."""
 
-    def inputs(self, rows: np.ndarray, roll: np.random.Generator | None = None) -> torch.Tensor:
+    def inputs(self, rows: np.ndarray, roll: np.ndarray | None = None) -> torch.Tensor:
         return self.examples.gather(rows, *self.tables, roll=roll)
 
     def train_batches(self, rng, rank, world):
-        for rows in batches(self.examples.train, self.schedule.batch_size, rng, rank, world):
-            yield self.batch(rows, rng if self.roll_goals else None)
+        views = self.examples.goals.shape[1]
+        for rows in batches(self.examples.train, self.schedule.batch_size, rng, world):
+            # drawn for the whole batch: each example is rolled as in a single process
+            roll = rng.integers(0, views, len(rows)) if self.roll_goals else None
+            share = slice(rank, None, world)
+            yield self.batch(rows[share], None if roll is None else roll[share])
 
     def predict(self, model, rows: np.ndarray) -> tuple[float, np.ndarray]:
         """Test loss (mean) and the softmax outputs of the examples ``rows``."""
         total, out = 0.0, []
+        device = next(model.parameters()).device
         for at in range(0, len(rows), EVAL_BATCH):
             chunk = rows[at:at + EVAL_BATCH]
-            logits = model.logits(self.inputs(chunk))
+            logits = model.logits(self.inputs(chunk).to(device)).cpu()
             total += torch.nn.functional.cross_entropy(
                 logits, torch.from_numpy(self.examples.labels[chunk]), reduction="sum").item()
             out.append(logits.softmax(-1).numpy())
@@ -441,7 +457,7 @@ class NavTask(EmbeddingTask):
     def classes(self) -> list[str]:
         return ACTION_NAMES[: self.config.outputs]
 
-    def batch(self, rows: np.ndarray, roll: np.random.Generator | None = None) -> dict:
+    def batch(self, rows: np.ndarray, roll: np.ndarray | None = None) -> dict:
         onehot = np.eye(len(ACTION_NAMES), dtype=np.float32)[self.examples.labels[rows]]
         return {EMBEDDINGS: self.inputs(rows, roll), ACTION: torch.from_numpy(onehot)}
 
@@ -497,7 +513,7 @@ class GoalCheckerTask(EmbeddingTask):
 
         return PanoGoalCheckerRewardModel(self.config)
 
-    def batch(self, rows: np.ndarray, roll: np.random.Generator | None = None) -> dict:
+    def batch(self, rows: np.ndarray, roll: np.ndarray | None = None) -> dict:
         reward = self.examples.labels[rows].astype(np.float32)[:, None]
         return {EMBEDDINGS: self.inputs(rows, roll), REWARD: torch.from_numpy(reward)}
 

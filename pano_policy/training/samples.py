@@ -50,16 +50,16 @@ class Examples:
     """Example indices of the test split (where the best epoch is chosen and metrics told)."""
 
     def gather(self, which: np.ndarray, frame_emb: torch.Tensor, goal_emb: torch.Tensor,
-               roll: np.random.Generator | None = None) -> torch.Tensor:
-        """(len(which), F + views, D) float32 embeddings of the chosen examples. With ``roll``,
-        each example's panorama starts at a random view (kept in order): view 0's heading is
-        drawn at random per goal, so which view comes first carries no meaning and the label
-        stays true. ``index_select`` on the memory-mapped tables: about 5x faster than numpy's
-        fancy indexing here."""
+               roll: np.ndarray | None = None) -> torch.Tensor:
+        """(len(which), F + views, D) float32 embeddings of the chosen examples. With ``roll``
+        (a first view per example, drawn at random in training), each example's panorama
+        starts at that view (kept in order): view 0's heading is drawn at random per goal, so
+        which view comes first carries no meaning and the label stays true. ``index_select``
+        on the memory-mapped tables: about 5x faster than numpy's fancy indexing here."""
         n, goals = len(which), self.goals[which]
         if roll is not None:
             views = goals.shape[1]
-            start = roll.integers(0, views, n)[:, None]
+            start = roll[:, None]
             goals = np.take_along_axis(goals, (np.arange(views)[None] + start) % views, axis=1)
         goals = goals[:, : self.views]
         frames = torch.index_select(frame_emb, 0, torch.from_numpy(self.frames[which].ravel()))
