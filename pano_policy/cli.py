@@ -58,6 +58,22 @@ def cmd_eval(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_baseline_train(args: argparse.Namespace) -> int:
+    from pano_dataset.build.config import lerobot_home
+    from pano_policy.baselines.rl.envs import WorldSpec
+    from pano_policy.baselines.rl.train import TrainRequest, train
+    from pano_policy.training.run import models_home
+
+    world = WorldSpec(args.env, Path(args.data or lerobot_home() / "pano"), args.resolution,
+                      args.renderer)
+    train(TrainRequest(
+        method=args.method, world=world, out=Path(args.out or models_home()), steps=args.steps,
+        seed=args.seed, envs=args.envs or default_workers(),
+        checkpoint_every=args.checkpoint_every, eval_every=args.eval_every,
+        eval_episodes=args.eval_episodes, progress=not args.no_progress))
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="pano-policy", description=__doc__.splitlines()[0])
     parser.add_argument("--debug", action="store_true",
@@ -94,7 +110,8 @@ def build_parser() -> argparse.ArgumentParser:
                                                 "robot, resolution and goal set)")
     e.add_argument("--agent", default="navigator",
                    help="navigator (default), expert, random, lerobot (any LeRobot policy "
-                        "folder, with --policy)")
+                        "folder, with --policy), ppo (a pano-policy baseline train run under "
+                        "--models, or --policy RUN_FOLDER)")
     e.add_argument("--variant", help="the navigator's goal check: no-loc (default: the learned "
                                      "goal checker), loc (the true position), policy-done")
     e.add_argument("--policy-variant", help="the pano_nav ablation the navigator drives with "
@@ -126,6 +143,35 @@ def build_parser() -> argparse.ArgumentParser:
                    help="replace a results folder that holds another run")
     e.add_argument("--no-progress", action="store_true", help="no progress bar")
     e.set_defaults(func=cmd_eval)
+
+    b = sub.add_parser("baseline", help="the paper's RL comparison methods (docs/baselines.md)")
+    bsub = b.add_subparsers(dest="baseline_command", required=True)
+    bt = bsub.add_parser("train", help="train an RL baseline in the environment (resumable); "
+                                       "evaluate it with pano-policy eval --agent METHOD")
+    bt.add_argument("--method", required=True, help="ppo (RecurrentPPO after Habitat's PointNav "
+                                                    "baseline)")
+    bt.add_argument("--env", required=True, help="a built-in environment or a scene file")
+    bt.add_argument("--steps", type=int, default=1_000_000,
+                    help="budget in frames (default 1M; the paper's: 20M); a larger one "
+                         "continues a finished run")
+    bt.add_argument("--out", help="models root (default: $PANO_MODELS_HOME, else "
+                                  "~/.cache/pano/models); the run goes to "
+                                  "<out>/pano/<env>-<method>")
+    bt.add_argument("--data", help="folder of the <env>-<kind> datasets, whose scene, robot and "
+                                   "resolution are trained at when built (default: "
+                                   "$HF_LEROBOT_HOME/pano)")
+    bt.add_argument("--resolution", type=int, help="frame size without datasets (default 64)")
+    bt.add_argument("--seed", type=int, default=0, help="seed of the model and the episodes")
+    bt.add_argument("--envs", type=int, help="env worker processes (default: every core)")
+    bt.add_argument("--checkpoint-every", type=int, default=50_000, help="frames between "
+                                                                         "checkpoints")
+    bt.add_argument("--eval-every", type=int, default=50_000,
+                    help="frames between the learning curve's points")
+    bt.add_argument("--eval-episodes", type=int, default=10,
+                    help="held-out episodes per curve point (default 10)")
+    bt.add_argument("--renderer", default="auto", help="auto, tiny or egl")
+    bt.add_argument("--no-progress", action="store_true", help="no progress bar")
+    bt.set_defaults(func=cmd_baseline_train)
     return parser
 
 
@@ -140,8 +186,9 @@ def main(argv: list[str] | None = None) -> int:
         print(f"pano-policy: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        kept = ("finished episodes are kept" if args.command == "eval"
-                else "the last finished epoch is kept")
+        kept = {"eval": "finished episodes are kept",
+                "baseline": "the last checkpoint is kept"}.get(args.command,
+                                                               "the last finished epoch is kept")
         print(f"pano-policy: interrupted ({kept}: the same command resumes)", file=sys.stderr)
         return 130
 

@@ -1,0 +1,120 @@
+"""The RL baselines' training methods, by name (``METHODS``, ``@register_method``): what each
+learns with, its hyper-parameters (a dataclass config) and its reward."""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+from typing import Any, ClassVar
+
+from pano_dataset.errors import PanoError
+
+
+@dataclass(frozen=True)
+class PPOConfig:
+    """PPO as Habitat's PointNav baseline sets it up (habitat-baselines ``ppo`` defaults)."""
+
+    n_steps: int = 128
+    """Rollout length per env between updates (Habitat's ``num_steps``)."""
+    n_epochs: int = 4
+    """Passes over a rollout per update (``ppo_epoch``)."""
+    minibatches: int = 2
+    """Minibatches a rollout is split into (``num_mini_batch``)."""
+    learning_rate: float = 2.5e-4
+    """Adam's step size (``lr``)."""
+    gamma: float = 0.99
+    """Discount."""
+    gae_lambda: float = 0.95
+    """GAE's λ (Habitat's ``tau``)."""
+    clip_range: float = 0.2
+    """PPO's ratio clip (``clip_param``)."""
+    ent_coef: float = 0.01
+    """Entropy bonus (``entropy_coef``)."""
+    vf_coef: float = 0.5
+    """Value loss weight (``value_loss_coef``)."""
+    max_grad_norm: float = 0.5
+    """Gradient norm clip."""
+    hidden: int = 512
+    """Width of the visual embedding and of the recurrent state (``hidden_size``)."""
+    reward: str = "pointnav"
+    """The reward (``rewards.REWARDS``): Habitat's PointNav reward."""
+
+
+class Method:
+    """A training method: builds a fresh model and loads a saved one."""
+
+    name: ClassVar[str] = ""
+    config_class: ClassVar[type]
+
+    def __init__(self, config: Any = None) -> None:
+        self.config = config or self.config_class()
+
+    @property
+    def reward(self) -> str:
+        return self.config.reward
+
+    def record(self) -> dict:
+        """The config as saved with the run."""
+        return {"method": self.name, **asdict(self.config)}
+
+    @staticmethod
+    def algorithm() -> type:
+        """The stable-baselines3 algorithm class it trains with."""
+        raise NotImplementedError
+
+    def build(self, env, seed: int, device: str):
+        """A fresh model on the vectorized ``env``."""
+        raise NotImplementedError
+
+    def load(self, path, env=None, device: str = "cpu"):
+        """The model saved at ``path`` (on ``env`` to train on, or none to act)."""
+        return self.algorithm().load(path, env=env, device=device)
+
+
+METHODS: dict[str, type[Method]] = {}
+
+
+def register_method(cls: type[Method]) -> type[Method]:
+    """Make a ``Method`` subclass selectable as ``--method <cls.name>``."""
+    METHODS[cls.name] = cls
+    return cls
+
+
+def method(name: str) -> Method:
+    """The method ``name`` with its default config; one line naming the known ones if unknown."""
+    if name not in METHODS:
+        raise PanoError(f"unknown --method {name!r}; known methods: {', '.join(METHODS)}")
+    return METHODS[name]()
+
+
+@register_method
+class PPO(Method):
+    """sb3-contrib's ``RecurrentPPO`` after Habitat's PointNav baseline: RGBD through
+    SimpleCNN, the goal vector beside it, one recurrent layer shared by a linear actor and a
+    linear critic. sb3-contrib has LSTM cells, not Habitat's GRU: an LSTM it is."""
+
+    name = "ppo"
+    config_class = PPOConfig
+
+    @staticmethod
+    def algorithm() -> type:
+        from sb3_contrib import RecurrentPPO
+
+        return RecurrentPPO
+
+    def build(self, env, seed: int, device: str):
+        from pano_policy.baselines.rl.networks import PointNavCNN
+
+        c = self.config
+        policy_kwargs = {
+            "features_extractor_class": PointNavCNN,
+            "features_extractor_kwargs": {"hidden": c.hidden},
+            "lstm_hidden_size": c.hidden, "n_lstm_layers": 1,
+            "shared_lstm": True, "enable_critic_lstm": False,
+            "net_arch": {"pi": [], "vf": []},  # linear actor and critic on the recurrent state
+        }
+        return self.algorithm()(
+            "MultiInputLstmPolicy", env, learning_rate=c.learning_rate, n_steps=c.n_steps,
+            batch_size=c.n_steps * env.num_envs // c.minibatches, n_epochs=c.n_epochs,
+            gamma=c.gamma, gae_lambda=c.gae_lambda, clip_range=c.clip_range,
+            ent_coef=c.ent_coef, vf_coef=c.vf_coef, max_grad_norm=c.max_grad_norm,
+            policy_kwargs=policy_kwargs, seed=seed, device=device)

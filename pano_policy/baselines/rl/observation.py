@@ -1,0 +1,89 @@
+"""What the RL baselines see, as the paper gave it to them: RGBD and the relative goal vector,
+and a stop by position.
+
+- ``rgbd``: one (H, W, 4) uint8 image, the camera's RGB and its depth as a 4th channel scaled
+  to the robot's depth range: ``round(255 * depth / depth_max)`` (``RobotConfig.depth_max``,
+  10 m by default, so one level is ~4 cm); 0 stays 0 ("no return", too near or too far).
+- ``goal``: Habitat's PointNav polar goal in the robot frame, encoded as Habitat's ResNet
+  PointNav policy feeds it: ``(distance m, cos θ, sin θ)``, θ the bearing of the goal from the
+  robot's heading, counter-clockwise positive. It is computed from ``info``'s true pose and
+  goal (these methods know both, as in the paper).
+- Stopping: the agent's actions are forward, left and right only; the episode's ``done`` is
+  said for it as soon as the robot is within ``STOP_RADIUS`` (0.5 m) of the goal, as the
+  navigator's LOC variant does.
+"""
+
+from __future__ import annotations
+
+import math
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from pano_dataset.sim.actions import Action
+from pano_policy.baselines.rl.rewards import REWARDS, Reward
+from pano_policy.evaluation.env import DEPTH, RGB
+from pano_policy.evaluation.episodes import SUCCESS_RADIUS
+
+RGBD, GOAL = "rgbd", "goal"
+STOP_RADIUS = SUCCESS_RADIUS
+"""Metres: within this of the goal the episode's ``done`` is said (LOC's rule)."""
+MOVES = 3
+"""The agent's actions: ``Action.FORWARD``, ``LEFT``, ``RIGHT`` (``STOP`` is by position)."""
+
+
+def rgbd(observation: dict, depth_max: float) -> np.ndarray:
+    """The camera's RGB and depth (uint16 mm) as one (H, W, 4) uint8 image."""
+    depth = np.rint(observation[DEPTH].astype(np.float32) * (0.255 / depth_max))
+    return np.concatenate([observation[RGB], np.clip(depth, 0, 255).astype(np.uint8)[..., None]],
+                          axis=-1)
+
+
+def goal_vector(pose: np.ndarray, goal: np.ndarray) -> np.ndarray:
+    """``(distance, cos θ, sin θ)`` of ``goal`` (x, y, ...) from ``pose`` (x, y, yaw)."""
+    dx, dy = float(goal[0] - pose[0]), float(goal[1] - pose[1])
+    bearing = math.atan2(dy, dx) - float(pose[2])
+    return np.array([math.hypot(dx, dy), math.cos(bearing), math.sin(bearing)], np.float32)
+
+
+def observe(observation: dict, info: dict, depth_max: float) -> dict:
+    """The baselines' observation from the env's observation and ``info``."""
+    return {RGBD: rgbd(observation, depth_max), GOAL: goal_vector(info["pose"], info["goal"])}
+
+
+def at_goal(info: dict) -> bool:
+    """The stopping rule: within ``STOP_RADIUS`` of the goal."""
+    return float(info["distance_to_goal"]) <= STOP_RADIUS
+
+
+class PointGoalWrapper(gym.Wrapper):
+    """``pano/ImageNav-v0`` as the RL baselines get it: ``{rgbd, goal}`` observations, three
+    actions, ``done`` said by position, and the reward named by ``reward`` (``REWARDS``)."""
+
+    def __init__(self, env: gym.Env, reward: str = "pointnav") -> None:
+        super().__init__(env)
+        n = env.observation_space[RGB].shape[0]
+        self.depth_max = env.unwrapped.sim.robot.depth_max
+        navmap = env.unwrapped.world.navmap
+        reach = navmap.resolution * math.hypot(*navmap.shape)  # the map's diagonal
+        self.reward: Reward = REWARDS[reward]()
+        self.observation_space = spaces.Dict({
+            RGBD: spaces.Box(0, 255, (n, n, 4), np.uint8),
+            GOAL: spaces.Box(np.array([0, -1, -1], np.float32),
+                             np.array([reach, 1, 1], np.float32), dtype=np.float32),
+        })
+        self.action_space = spaces.Discrete(MOVES)
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        observation, info = self.env.reset(seed=seed, options=options)
+        self.reward.reset(info)
+        return observe(observation, info, self.depth_max), info
+
+    def step(self, action):
+        observation, _, terminated, truncated, info = self.env.step(int(action))
+        if not (terminated or truncated) and at_goal(info):
+            observation, _, terminated, truncated, info = self.env.step(int(Action.STOP))
+        return (observe(observation, info, self.depth_max), self.reward.step(info), terminated,
+                truncated, info)
+

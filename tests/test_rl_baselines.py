@@ -1,0 +1,185 @@
+"""The RL baselines: rewards against hand-computed cases, the observation wrapper under
+``check_env``, and PPO trained a few hundred frames, resumed, and evaluated through the
+harness."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+
+def test_pointnav_reward_hand_computed():
+    from pano_policy.baselines.rl.rewards import REWARDS
+
+    reward = REWARDS["pointnav"]()
+    reward.reset({"geodesic_distance": 3.0})
+    # 0.1 m closer: -0.01 + 0.1
+    assert reward.step({"geodesic_distance": 2.9, "success": False}) == pytest.approx(0.09)
+    # a turn on the spot: the slack only
+    assert reward.step({"geodesic_distance": 2.9, "success": False}) == pytest.approx(-0.01)
+    # 0.05 m farther
+    assert reward.step({"geodesic_distance": 2.95, "success": False}) == pytest.approx(-0.06)
+    # done at the goal: slack + 0.15 closer + 2.5
+    assert reward.step({"geodesic_distance": 2.8, "success": True}) == pytest.approx(2.64)
+
+
+def test_target_reward_hand_computed():
+    from pano_policy.baselines.rl.rewards import REWARDS
+
+    reward = REWARDS["target"]()
+    reward.reset({"geodesic_distance": 3.0})
+    assert reward.step({"geodesic_distance": 2.0, "success": False}) == pytest.approx(-0.01)
+    assert reward.step({"geodesic_distance": 0.3, "success": True}) == pytest.approx(10.0)
+
+
+def test_goal_vector_and_rgbd():
+    from pano_policy.baselines.rl.observation import goal_vector, rgbd
+
+    # robot at the origin facing +y; goal 2 m along +x: 90° to its right
+    d, c, s = goal_vector(np.array([0.0, 0.0, math.pi / 2]), np.array([2.0, 0.0, 0.0]))
+    assert (d, c, s) == pytest.approx((2.0, 0.0, -1.0), abs=1e-6)
+    obs = {"rgb": np.full((2, 2, 3), 7, np.uint8),
+           "depth": np.array([[0, 10_000], [5_000, 2_000]], np.uint16)}
+    image = rgbd(obs, depth_max=10.0)
+    assert image.shape == (2, 2, 4) and image.dtype == np.uint8
+    assert image[..., 3].tolist() == [[0, 255], [128, 51]]  # 0 stays "no return"
+    assert (image[..., :3] == 7).all()
+
+
+@pytest.fixture(scope="module")
+def wrapped_env():
+    from pano_policy.baselines.rl.envs import WorldSpec, make_env
+
+    return make_env(WorldSpec("house2", resolution=32, renderer="tiny"), "pointnav")
+
+
+@pytest.mark.filterwarnings("ignore:.*different from the unwrapped version")
+def test_wrapper_passes_check_env(wrapped_env):
+    from gymnasium.utils.env_checker import check_env
+
+    check_env(wrapped_env, skip_render_check=True)
+    assert wrapped_env.action_space.n == 3
+
+
+def test_wrapper_stops_by_position(wrapped_env):
+    from pano_dataset.sim.pose import Pose2D
+    from pano_policy.baselines.rl.observation import STOP_RADIUS
+
+    wrapped_env.reset(seed=3)
+    inner = wrapped_env.unwrapped
+    goal = inner.episode.goal
+    # put the robot just outside the stop radius, facing the goal, then step forward
+    yaw = 0.0
+    start = Pose2D(goal.x - (STOP_RADIUS + 0.05) * math.cos(yaw),
+                   goal.y - (STOP_RADIUS + 0.05) * math.sin(yaw), yaw)
+    inner.sim.reset(start)
+    if inner.sim.step(0).collided:  # a wall beside this goal: nothing to check here
+        pytest.skip("no free approach to this goal")
+    inner.sim.reset(start)
+    _, reward, terminated, _, info = wrapped_env.step(0)
+    assert terminated and info["success"] and info["called_done"]
+    assert reward > 2.0  # the success bonus
+
+
+def _train(out, data, steps, *extra):
+    from pano_policy.cli import main
+
+    return main(["baseline", "train", "--method", "ppo", "--env", "house2", "--data", str(data),
+                 "--out", str(out), "--steps", str(steps), "--envs", "2",
+                 "--checkpoint-every", "128", "--eval-every", "100000", "--eval-episodes", "1",
+                 "--no-progress", *extra])
+
+
+def test_ppo_trains_resumes_and_evaluates(tiny_build, tmp_path):
+    from pano_policy.baselines.rl.train import run_folder
+    from pano_policy.cli import main
+
+    data = tiny_build["panoramas"].parent
+    assert _train(tmp_path / "models", data, 256) == 0
+    folder = run_folder(tmp_path / "models", "house2", "ppo")
+    run = json.loads((folder / "run.json").read_text())
+    assert run["budget"]["done"] == 256 and run["budget"]["frames"] == 256
+    assert run["key"]["resolution"] == 32 and run["key"]["from_datasets"]
+    assert (folder / "curve.png").is_file()
+    assert json.loads((folder / "curve.json").read_text())[-1]["frames"] == 256
+    # the same command: up to date; a larger budget continues with the count kept
+    assert _train(tmp_path / "models", data, 256) == 0
+    assert _train(tmp_path / "models", data, 512) == 0
+    run = json.loads((folder / "run.json").read_text())
+    assert run["budget"]["done"] == 512
+    # another seed in the same folder is refused in one line
+    assert _train(tmp_path / "models", data, 768, "--seed", "1") == 2
+
+    out = tmp_path / "eval"
+    assert main(["eval", "--env", "house2", "--agent", "ppo", "--models",
+                 str(tmp_path / "models"), "--data", str(data), "--out", str(out),
+                 "--episodes", "2", "--workers", "1", "--no-progress"]) == 0
+    results = json.loads((out / "house2" / "ppo" / "results.json").read_text())
+    assert results["episodes"]["count"] == 2
+    assert results["models"]["ppo"]["frames"] == 512
+
+
+def test_ppo_agent_refuses_missing_run(tiny_build, tmp_path, capsys):
+    from pano_policy.cli import main
+
+    data = tiny_build["panoramas"].parent
+    assert main(["eval", "--env", "house2", "--agent", "ppo", "--models", str(tmp_path),
+                 "--data", str(data), "--out", str(tmp_path / "eval"), "--episodes", "1",
+                 "--workers", "1", "--no-progress"]) == 2
+    assert "no trained ppo model" in capsys.readouterr().err
+
+
+def test_agent_resets_recurrent_state():
+    from pano_policy.baselines.rl.driver import RecurrentDriver
+
+    class Model:
+        def __init__(self):
+            self.starts = []
+
+        def predict(self, obs, state, start, deterministic):
+            self.starts.append(bool(start[0]))
+            return np.array([1]), "state"
+
+    model = Model()
+    driver = RecurrentDriver(model)
+    obs = {"rgbd": np.zeros((4, 4, 4), np.uint8), "goal": np.zeros(3, np.float32)}
+    driver.act(obs), driver.act(obs)
+    driver.reset()
+    driver.act(obs)
+    assert model.starts == [True, False, True] and driver.state == "state"
+
+
+@pytest.mark.slow
+def test_a_killed_ppo_training_resumes_from_its_newest_checkpoint(tiny_build, tmp_path):
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    from pano_policy.baselines.rl.train import newest_checkpoint, run_folder
+
+    data = tiny_build["panoramas"].parent
+    folder = run_folder(tmp_path / "models", "house2", "ppo")
+    args = ["baseline", "train", "--method", "ppo", "--env", "house2", "--data", str(data),
+            "--out", str(tmp_path / "models"), "--envs", "2", "--checkpoint-every", "256",
+            "--eval-every", "100000", "--eval-episodes", "1", "--no-progress"]
+    proc = subprocess.Popen([sys.executable, "-m", "pano_policy.cli", *args, "--steps",
+                             "100000"], env={**os.environ}, start_new_session=True)
+    try:
+        deadline = time.monotonic() + 120
+        while newest_checkpoint(folder)[0] < 512 and time.monotonic() < deadline:
+            time.sleep(0.2)
+    finally:
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait()
+    done, _ = newest_checkpoint(folder)
+    assert 512 <= done < 100_000 and not (folder / "model.zip").exists()
+    from pano_policy.cli import main
+
+    assert main([*args, "--steps", str(done + 256)]) == 0
+    run = json.loads((folder / "run.json").read_text())
+    assert run["budget"]["done"] == done + 256
