@@ -1,6 +1,6 @@
-"""The RL baselines: rewards against hand-computed cases, the observation wrapper under
-``check_env``, and PPO trained a few hundred frames, resumed, and evaluated through the
-harness."""
+"""The RL baselines: rewards against hand-computed cases, the observation wrappers under
+``check_env``, PPO trained a few hundred frames, resumed, and evaluated through the harness,
+and the target-driven actor-critic (its shared encoder, its targets) trained and evaluated."""
 
 from __future__ import annotations
 
@@ -84,18 +84,31 @@ def test_wrapper_stops_by_position(wrapped_env):
     assert reward > 2.0  # the success bonus
 
 
-def _train(out, data, steps, *extra):
+def _train(out, data, steps, *extra, method="ppo"):
     from pano_policy.cli import main
 
-    return main(["baseline", "train", "--method", "ppo", "--env", "house2", "--data", str(data),
+    return main(["baseline", "train", "--method", method, "--env", "house2", "--data", str(data),
                  "--out", str(out), "--steps", str(steps), "--envs", "2",
                  "--checkpoint-every", "128", "--eval-every", "100000", "--eval-episodes", "1",
                  "--no-progress", *extra])
 
 
+def _evaluate(agent, tmp_path, data):
+    """``pano-policy eval --agent <agent> --episodes 2`` of the run under ``tmp_path/models``:
+    its results.json."""
+    from pano_policy.cli import main
+
+    out = tmp_path / "eval"
+    assert main(["eval", "--env", "house2", "--agent", agent, "--models",
+                 str(tmp_path / "models"), "--data", str(data), "--out", str(out),
+                 "--episodes", "2", "--workers", "1", "--no-progress"]) == 0
+    results = json.loads((out / "house2" / agent / "results.json").read_text())
+    assert results["episodes"]["count"] == 2
+    return results
+
+
 def test_ppo_trains_resumes_and_evaluates(tiny_build, tmp_path):
     from pano_policy.baselines.rl.train import run_folder
-    from pano_policy.cli import main
 
     data = tiny_build["panoramas"].parent
     assert _train(tmp_path / "models", data, 256) == 0
@@ -113,13 +126,81 @@ def test_ppo_trains_resumes_and_evaluates(tiny_build, tmp_path):
     # another seed in the same folder is refused in one line
     assert _train(tmp_path / "models", data, 768, "--seed", "1") == 2
 
-    out = tmp_path / "eval"
-    assert main(["eval", "--env", "house2", "--agent", "ppo", "--models",
-                 str(tmp_path / "models"), "--data", str(data), "--out", str(out),
-                 "--episodes", "2", "--workers", "1", "--no-progress"]) == 0
-    results = json.loads((out / "house2" / "ppo" / "results.json").read_text())
-    assert results["episodes"]["count"] == 2
+    results = _evaluate("ppo", tmp_path, data)
     assert results["models"]["ppo"]["frames"] == 512
+
+
+@pytest.fixture(scope="module")
+def target_env():
+    from pano_policy.baselines.rl.envs import WorldSpec, draw_targets, make_env
+    from pano_policy.baselines.rl.observation import TargetImageWrapper
+
+    spec = WorldSpec("house2", resolution=32, renderer="tiny")
+    targets = draw_targets(spec.open(), 3, seed=0)
+    return make_env(spec, "target", wrapper=TargetImageWrapper, targets=targets), targets, spec
+
+
+@pytest.mark.filterwarnings("ignore:.*different from the unwrapped version")
+def test_target_wrapper_passes_check_env_and_trains_on_its_targets(target_env):
+    from gymnasium.utils.env_checker import check_env
+
+    from pano_policy.baselines.rl.observation import rgbd
+
+    env, targets, spec = target_env
+    check_env(env, skip_render_check=True)
+    assert set(env.observation_space.spaces) == {"rgbd", "target"}  # no goal vector
+    for seed in range(4):
+        obs, info = env.reset(seed=seed)
+        goal = env.unwrapped.episode.goal
+        assert min(math.hypot(goal.x - x, goal.y - y) for x, y, _ in targets) < 1e-9
+        raw = env.unwrapped._observation()
+        first = {"rgb": raw["goal_rgb"][0], "depth": raw["goal_depth"][0]}
+        assert (obs["target"] == rgbd(first, env.depth_max)).all()  # the panorama's first view
+    # the same seed draws the same targets; another seed others
+    from pano_policy.baselines.rl.envs import draw_targets
+
+    world = spec.open()
+    assert draw_targets(world, 3, seed=0) == targets != draw_targets(world, 3, seed=1)
+
+
+def test_actor_critic_encoder_is_shared(target_env):
+    import torch
+    from stable_baselines3.common.preprocessing import preprocess_obs
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from pano_policy.baselines.rl.methods import method
+
+    env = target_env[0]
+    model = method("actor-critic").build(DummyVecEnv([lambda: env]), seed=0, device="cpu")
+    extractor = model.policy.features_extractor
+    calls = []
+    extractor.encoder.register_forward_hook(lambda module, args, out: calls.append(module))
+    obs, _ = env.reset(seed=0)
+    batch = preprocess_obs(model.policy.obs_to_tensor(obs)[0], model.observation_space)
+    features = extractor(batch)
+    assert len(calls) == 2 and calls[0] is calls[1] is extractor.encoder
+    # one encoder's parameters in the whole extractor: no second copy for the target
+    own = {id(p) for m in (extractor.encoder, extractor.fusion, extractor.scene)
+           for p in m.parameters()}
+    assert {id(p) for p in extractor.parameters()} == own
+    assert features.shape == (1, 512) and model.policy.action_net.out_features == 3
+    swapped = extractor({"rgbd": batch["target"], "target": batch["rgbd"]})
+    assert not torch.allclose(swapped, features)  # both images reach the fused layer, in order
+
+
+def test_actor_critic_trains_and_evaluates(tiny_build, tmp_path):
+    from pano_policy.baselines.rl.train import run_folder
+
+    data = tiny_build["panoramas"].parent
+    assert _train(tmp_path / "models", data, 200, method="actor-critic") == 0
+    folder = run_folder(tmp_path / "models", "house2", "actor-critic")
+    run = json.loads((folder / "run.json").read_text())
+    assert run["budget"]["done"] >= 200 and run["key"]["config"]["method"] == "actor-critic"
+    assert run["key"]["config"]["reward"] == "target" and len(run["targets"]) == 100
+    assert (folder / "model.zip").is_file() and (folder / "curve.png").is_file()
+
+    results = _evaluate("actor-critic", tmp_path, data)
+    assert results["models"]["actor-critic"]["frames"] == run["budget"]["done"]
 
 
 def test_ppo_agent_refuses_missing_run(tiny_build, tmp_path, capsys):

@@ -58,12 +58,17 @@ class EvalWorld:
             raise PanoError(f"the episodes are for {episodes.resolution}² frames and their own "
                             f"robot; this env renders {self.sim.resolution}² with another")
 
+    def draw_goal(self, rng: np.random.Generator) -> Pose2D:
+        """A random episode's goal: anywhere free."""
+        (pose,) = self.navmap.sample_poses(rng, 1)
+        return pose
+
     def sample_episode(self, rng: np.random.Generator, step_limit: int | None = None
                        ) -> Episode:
-        """A goal anywhere free and a start the expert can drive from (the episode file's
+        """A goal (``draw_goal``) and a start the expert can drive from (the episode file's
         rule), drawn from ``rng``."""
         for _ in range(MAX_GOAL_DRAWS):
-            (pose,) = self.navmap.sample_poses(rng, 1)
+            pose = self.draw_goal(rng)
             try:
                 (traj,) = expert_trajectories(self.sim, self.navmap, Goal(-1, pose, "fresh"), 1,
                                               rng, Counter(), self.planner)

@@ -1,9 +1,11 @@
-"""The trained RL baselines as agents of ``pano-policy eval`` (``--agent ppo``): the run folder
+"""The trained RL baselines as agents of ``pano-policy eval`` (``--agent ppo``, ``--agent
+actor-critic``): the run folder
 ``<models>/pano/<env>-<method>/`` (``pano-policy baseline train --out <models>``) driving
 through the same harness, episode files and measures as the navigator.
 
-They read the true pose and goal (the relative goal vector) and say ``done`` within 0.5 m of
-the goal, as the paper set these methods up; the recurrent state starts afresh each episode.
+They read the true pose and goal and say ``done`` within 0.5 m of the goal, as the paper set
+these methods up; what their network sees is their method's wrapper's (PPO: the relative goal
+vector; the actor-critic: the goal image only); a recurrent state starts afresh each episode.
 """
 
 from __future__ import annotations
@@ -13,7 +15,7 @@ import json
 from pano_dataset.errors import PanoError
 from pano_dataset.hashing import file_sha256
 from pano_dataset.sim.actions import Action
-from pano_policy.baselines.rl.observation import at_goal, observe
+from pano_policy.baselines.rl.observation import at_goal
 from pano_policy.baselines.rl.train import MODEL, read_run, run_folder
 from pano_policy.evaluation.agents import Agent, AgentSpec, register_agent
 
@@ -52,8 +54,9 @@ class RLAgent(Agent):
         from pano_policy.baselines.rl.driver import RecurrentDriver
         from pano_policy.baselines.rl.methods import method
 
-        model = method(self.name).load(self.folder(spec, world) / MODEL)
-        self.driver = RecurrentDriver(model)
+        algo = method(self.name)
+        self.driver = RecurrentDriver(algo.load(self.folder(spec, world) / MODEL))
+        self.observe = algo.wrapper().observe
         self.depth_max = world.sim.robot.depth_max
 
     def reset(self, observation: dict, info: dict) -> None:
@@ -63,9 +66,16 @@ class RLAgent(Agent):
     def act(self, observation: dict, info: dict) -> int:
         if at_goal(info):
             return int(Action.STOP)
-        return self.driver.act(observe(observation, info, self.depth_max))
+        return self.driver.act(self.observe(observation, info, self.depth_max))
 
 
 @register_agent
 class PPOAgent(RLAgent):
     name = "ppo"
+
+
+@register_agent
+class ActorCriticAgent(RLAgent):
+    name = "actor-critic"
+    uses_info = ("the true pose and goal (done within 0.5 m of the goal); the network sees the "
+                 "goal image, not the goal vector")

@@ -1,11 +1,9 @@
-"""Driving a trained recurrent policy one step at a time: its state reset per episode, actions
-by argmax (the navigator's rule too; Habitat samples)."""
+"""Driving a trained (recurrent or not) policy one step at a time: its state reset per episode,
+actions by argmax (the navigator's rule too; Habitat samples)."""
 
 from __future__ import annotations
 
 import numpy as np
-
-from pano_policy.baselines.rl.observation import GOAL, RGBD
 
 
 class RecurrentDriver:
@@ -20,8 +18,8 @@ class RecurrentDriver:
         self.state, self.start = None, np.ones(1, bool)
 
     def act(self, observation: dict) -> int:
-        """The action for a baselines observation (``observation.observe``)."""
-        batch = {RGBD: observation[RGBD][None], GOAL: observation[GOAL][None]}
+        """The action for a baselines observation (a wrapper's ``observe``)."""
+        batch = {key: value[None] for key, value in observation.items()}
         action, self.state = self.model.predict(batch, self.state, self.start,
                                                 deterministic=True)
         self.start = np.zeros(1, bool)

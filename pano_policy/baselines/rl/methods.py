@@ -1,5 +1,6 @@
 """The RL baselines' training methods, by name (``METHODS``, ``@register_method``): what each
-learns with, its hyper-parameters (a dataclass config) and its reward."""
+learns with, its hyper-parameters (a dataclass config), its reward, what it sees (its
+observation wrapper) and which goals it trains on."""
 
 from __future__ import annotations
 
@@ -39,8 +40,39 @@ class PPOConfig:
     """The reward (``rewards.REWARDS``): Habitat's PointNav reward."""
 
 
+@dataclass(frozen=True)
+class ActorCriticConfig:
+    """The target-driven actor-critic as Zhu et al. trained it (A3C; their released code's
+    constants), run as sb3's synchronous A2C."""
+
+    n_steps: int = 5
+    """Rollout length per env between updates (A3C's ``LOCAL_T_MAX``)."""
+    learning_rate: float = 7e-4
+    """RMSProp's step size (Zhu et al.'s log-uniform draw, ≈ 7e-4)."""
+    rms_prop_eps: float = 0.1
+    """RMSProp's ε (``RMSP_EPSILON``; its decay is sb3's 0.99, theirs too)."""
+    gamma: float = 0.99
+    """Discount."""
+    gae_lambda: float = 1.0
+    """1: plain n-step returns, as A3C."""
+    ent_coef: float = 0.01
+    """Entropy bonus (``ENTROPY_BETA``)."""
+    vf_coef: float = 0.5
+    """Value loss weight (sb3's A2C default)."""
+    max_grad_norm: float = 40.0
+    """Gradient norm clip (``GRAD_NORM_CLIP``)."""
+    hidden: int = 512
+    """Width of the siamese embedding, the fused layer and the scene-specific layer."""
+    targets: int = 100
+    """Training goals drawn once from the seed (the paper's 100 targets); training episodes
+    take one of them, with a random start."""
+    reward: str = "target"
+    """The reward (``rewards.REWARDS``): +10 at the goal, -0.01 a step."""
+
+
 class Method:
-    """A training method: builds a fresh model and loads a saved one."""
+    """A training method: builds a fresh model and loads a saved one; names the observation
+    wrapper its envs and agent use, and the goals it trains on."""
 
     name: ClassVar[str] = ""
     config_class: ClassVar[type]
@@ -60,6 +92,18 @@ class Method:
     def algorithm() -> type:
         """The stable-baselines3 algorithm class it trains with."""
         raise NotImplementedError
+
+    @staticmethod
+    def wrapper() -> type:
+        """What it sees: an ``observation.PointGoalWrapper`` (sub)class."""
+        from pano_policy.baselines.rl.observation import PointGoalWrapper
+
+        return PointGoalWrapper
+
+    def targets(self, world, seed: int) -> tuple:
+        """The training goals (``envs.Targets``) of a run on ``world`` with ``seed``; empty:
+        a fresh goal anywhere each episode."""
+        return ()
 
     def build(self, env, seed: int, device: str):
         """A fresh model on the vectorized ``env``."""
@@ -117,4 +161,47 @@ class PPO(Method):
             batch_size=c.n_steps * env.num_envs // c.minibatches, n_epochs=c.n_epochs,
             gamma=c.gamma, gae_lambda=c.gae_lambda, clip_range=c.clip_range,
             ent_coef=c.ent_coef, vf_coef=c.vf_coef, max_grad_norm=c.max_grad_norm,
+            policy_kwargs=policy_kwargs, seed=seed, device=device)
+
+
+@register_method
+class ActorCritic(Method):
+    """The paper's "SAC": Zhu et al.'s target-driven siamese actor-critic with sb3's ``A2C``
+    (``networks.SiameseCNN``: the view and the target image through one shared encoder, a
+    fused layer, one scene-specific layer; linear actor and critic heads), trained on
+    ``targets`` fixed goals with the target reward."""
+
+    name = "actor-critic"
+    config_class = ActorCriticConfig
+
+    @staticmethod
+    def algorithm() -> type:
+        from stable_baselines3 import A2C
+
+        return A2C
+
+    @staticmethod
+    def wrapper() -> type:
+        from pano_policy.baselines.rl.observation import TargetImageWrapper
+
+        return TargetImageWrapper
+
+    def targets(self, world, seed: int) -> tuple:
+        from pano_policy.baselines.rl.envs import draw_targets
+
+        return draw_targets(world, self.config.targets, seed)
+
+    def build(self, env, seed: int, device: str):
+        from pano_policy.baselines.rl.networks import SiameseCNN
+
+        c = self.config
+        policy_kwargs = {
+            "features_extractor_class": SiameseCNN,
+            "features_extractor_kwargs": {"hidden": c.hidden},
+            "net_arch": {"pi": [], "vf": []},  # linear heads on the scene-specific layer
+        }
+        return self.algorithm()(
+            "MultiInputPolicy", env, learning_rate=c.learning_rate, n_steps=c.n_steps,
+            gamma=c.gamma, gae_lambda=c.gae_lambda, ent_coef=c.ent_coef, vf_coef=c.vf_coef,
+            max_grad_norm=c.max_grad_norm, rms_prop_eps=c.rms_prop_eps, use_rms_prop=True,
             policy_kwargs=policy_kwargs, seed=seed, device=device)

@@ -7,7 +7,7 @@ from gymnasium import spaces
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 from torch import nn
 
-from pano_policy.baselines.rl.observation import GOAL, RGBD
+from pano_policy.baselines.rl.observation import GOAL, RGBD, TARGET
 
 CONV_LAYERS = ((32, 8, 4), (64, 4, 2), (32, 3, 1))
 """Habitat's SimpleCNN: (channels, kernel, stride) of each convolution."""
@@ -25,16 +25,38 @@ def simple_cnn(channels: int, size: int) -> tuple[nn.Sequential, int]:
     return nn.Sequential(*layers, nn.Flatten()), channels * size * size
 
 
+def image_encoder(image: spaces.Box, hidden: int) -> nn.Sequential:
+    """SimpleCNN and a linear layer to ``hidden`` features (ReLU) for channel-first ``image``s
+    (as sb3 transposes them)."""
+    cnn, flat = simple_cnn(image.shape[0], image.shape[1])
+    return nn.Sequential(cnn, nn.Linear(flat, hidden), nn.ReLU())
+
+
 class PointNavCNN(BaseFeaturesExtractor):
     """Habitat's PointNav baseline encoder: RGBD through SimpleCNN and a linear layer to
     ``hidden`` features (ReLU), concatenated with the goal vector."""
 
     def __init__(self, observation_space: spaces.Dict, hidden: int = 512) -> None:
-        image, goal = observation_space[RGBD], observation_space[GOAL]
-        channels, size = image.shape[0], image.shape[1]  # channel-first after sb3's transpose
-        cnn, flat = simple_cnn(channels, size)
-        super().__init__(observation_space, hidden + goal.shape[0])
-        self.cnn = nn.Sequential(cnn, nn.Linear(flat, hidden), nn.ReLU())
+        super().__init__(observation_space, hidden + observation_space[GOAL].shape[0])
+        self.cnn = image_encoder(observation_space[RGBD], hidden)
 
     def forward(self, observations: dict[str, torch.Tensor]) -> torch.Tensor:
         return torch.cat([self.cnn(observations[RGBD]), observations[GOAL]], dim=1)
+
+
+class SiameseCNN(BaseFeaturesExtractor):
+    """Zhu et al.'s target-driven network up to its heads: the observation and the target
+    image through one encoder (``encoder``: the same weights for both, the siamese layers) to
+    ``hidden`` features each, concatenated, a fused layer (``fusion``) and the scene-specific
+    layer (``scene``: one scene here), ``hidden`` wide with ReLUs. sb3's linear actor and
+    critic heads sit on ``scene``'s output."""
+
+    def __init__(self, observation_space: spaces.Dict, hidden: int = 512) -> None:
+        super().__init__(observation_space, hidden)
+        self.encoder = image_encoder(observation_space[RGBD], hidden)
+        self.fusion = nn.Sequential(nn.Linear(2 * hidden, hidden), nn.ReLU())
+        self.scene = nn.Sequential(nn.Linear(hidden, hidden), nn.ReLU())
+
+    def forward(self, observations: dict[str, torch.Tensor]) -> torch.Tensor:
+        pair = [self.encoder(observations[RGBD]), self.encoder(observations[TARGET])]
+        return self.scene(self.fusion(torch.cat(pair, dim=1)))

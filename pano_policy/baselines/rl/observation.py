@@ -11,6 +11,10 @@ and a stop by position.
 - Stopping: the agent's actions are forward, left and right only; the episode's ``done`` is
   said for it as soon as the robot is within ``STOP_RADIUS`` (0.5 m) of the goal, as the
   navigator's LOC variant does.
+
+``TargetImageWrapper`` (the target-driven actor-critic, after Zhu et al.) gives ``target``
+instead of ``goal``: the goal panorama's first view (the view at the goal's heading) as RGBD
+like ``rgbd``, the one target image Zhu et al.'s network sees; it stops by position the same.
 """
 
 from __future__ import annotations
@@ -23,20 +27,22 @@ from gymnasium import spaces
 
 from pano_dataset.sim.actions import Action
 from pano_policy.baselines.rl.rewards import REWARDS, Reward
-from pano_policy.evaluation.env import DEPTH, RGB
+from pano_policy.evaluation.env import DEPTH, GOAL_DEPTH, GOAL_RGB, RGB
 from pano_policy.evaluation.episodes import SUCCESS_RADIUS
 
-RGBD, GOAL = "rgbd", "goal"
+RGBD, GOAL, TARGET = "rgbd", "goal", "target"
 STOP_RADIUS = SUCCESS_RADIUS
 """Metres: within this of the goal the episode's ``done`` is said (LOC's rule)."""
 MOVES = 3
 """The agent's actions: ``Action.FORWARD``, ``LEFT``, ``RIGHT`` (``STOP`` is by position)."""
 
 
-def rgbd(observation: dict, depth_max: float) -> np.ndarray:
-    """The camera's RGB and depth (uint16 mm) as one (H, W, 4) uint8 image."""
-    depth = np.rint(observation[DEPTH].astype(np.float32) * (0.255 / depth_max))
-    return np.concatenate([observation[RGB], np.clip(depth, 0, 255).astype(np.uint8)[..., None]],
+def rgbd(observation: dict, depth_max: float, rgb: str = RGB, depth: str = DEPTH
+         ) -> np.ndarray:
+    """The camera's RGB and depth (uint16 mm) as one (H, W, 4) uint8 image (``rgb`` and
+    ``depth`` name other keys of (H, W, ...) images, the goal view's)."""
+    scaled = np.rint(observation[depth].astype(np.float32) * (0.255 / depth_max))
+    return np.concatenate([observation[rgb], np.clip(scaled, 0, 255).astype(np.uint8)[..., None]],
                           axis=-1)
 
 
@@ -52,6 +58,17 @@ def observe(observation: dict, info: dict, depth_max: float) -> dict:
     return {RGBD: rgbd(observation, depth_max), GOAL: goal_vector(info["pose"], info["goal"])}
 
 
+def observe_target(observation: dict, info: dict, depth_max: float) -> dict:
+    """The target-driven observation: the camera's RGBD and the goal panorama's first view."""
+    first = {RGB: observation[GOAL_RGB][0], DEPTH: observation[GOAL_DEPTH][0]}
+    return {RGBD: rgbd(observation, depth_max), TARGET: rgbd(first, depth_max)}
+
+
+def image_space(n: int) -> spaces.Box:
+    """An (n, n, 4) uint8 RGBD image."""
+    return spaces.Box(0, 255, (n, n, 4), np.uint8)
+
+
 def at_goal(info: dict) -> bool:
     """The stopping rule: within ``STOP_RADIUS`` of the goal."""
     return float(info["distance_to_goal"]) <= STOP_RADIUS
@@ -59,31 +76,49 @@ def at_goal(info: dict) -> bool:
 
 class PointGoalWrapper(gym.Wrapper):
     """``pano/ImageNav-v0`` as the RL baselines get it: ``{rgbd, goal}`` observations, three
-    actions, ``done`` said by position, and the reward named by ``reward`` (``REWARDS``)."""
+    actions, ``done`` said by position, and the reward named by ``reward`` (``REWARDS``).
+    A subclass changes what is seen: ``observe`` and ``observation_spaces``."""
+
+    observe = staticmethod(observe)
+    """The observation from the env's observation, ``info`` and the depth range."""
 
     def __init__(self, env: gym.Env, reward: str = "pointnav") -> None:
         super().__init__(env)
-        n = env.observation_space[RGB].shape[0]
         self.depth_max = env.unwrapped.sim.robot.depth_max
+        self.reward: Reward = REWARDS[reward]()
+        self.observation_space = spaces.Dict(self.observation_spaces(env))
+        self.action_space = spaces.Discrete(MOVES)
+
+    @staticmethod
+    def observation_spaces(env: gym.Env) -> dict[str, spaces.Space]:
+        """The observation's spaces by key, for the unwrapped ``env``."""
         navmap = env.unwrapped.world.navmap
         reach = navmap.resolution * math.hypot(*navmap.shape)  # the map's diagonal
-        self.reward: Reward = REWARDS[reward]()
-        self.observation_space = spaces.Dict({
-            RGBD: spaces.Box(0, 255, (n, n, 4), np.uint8),
-            GOAL: spaces.Box(np.array([0, -1, -1], np.float32),
-                             np.array([reach, 1, 1], np.float32), dtype=np.float32),
-        })
-        self.action_space = spaces.Discrete(MOVES)
+        return {RGBD: image_space(env.observation_space[RGB].shape[0]),
+                GOAL: spaces.Box(np.array([0, -1, -1], np.float32),
+                                 np.array([reach, 1, 1], np.float32), dtype=np.float32)}
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         observation, info = self.env.reset(seed=seed, options=options)
         self.reward.reset(info)
-        return observe(observation, info, self.depth_max), info
+        return self.observe(observation, info, self.depth_max), info
 
     def step(self, action):
         observation, _, terminated, truncated, info = self.env.step(int(action))
         if not (terminated or truncated) and at_goal(info):
             observation, _, terminated, truncated, info = self.env.step(int(Action.STOP))
-        return (observe(observation, info, self.depth_max), self.reward.step(info), terminated,
-                truncated, info)
+        return (self.observe(observation, info, self.depth_max), self.reward.step(info),
+                terminated, truncated, info)
+
+
+class TargetImageWrapper(PointGoalWrapper):
+    """The target-driven actor-critic's view: ``{rgbd, target}`` (the goal panorama's first
+    view as RGBD), no goal vector; actions, stopping and reward as ``PointGoalWrapper``'s."""
+
+    observe = staticmethod(observe_target)
+
+    @staticmethod
+    def observation_spaces(env: gym.Env) -> dict[str, spaces.Space]:
+        n = env.observation_space[RGB].shape[0]
+        return {RGBD: image_space(n), TARGET: image_space(n)}
 

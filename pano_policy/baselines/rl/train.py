@@ -3,8 +3,9 @@ learning curve.
 
 A run folder (``<out>/pano/<env>-<method>/``) holds::
 
-    run.json                 what the run is (method config, world, seed, workers) and its
-                             budget: frames asked for, frames done, seconds, frames/s
+    run.json                 what the run is (method config, world, seed, workers), its
+                             budget (frames asked for, frames done, seconds, frames/s) and
+                             the training targets (x, y, yaw) of a method that has them
     checkpoints/<method>_<frames>_steps.zip   sb3 checkpoints; the newest is resumed from
     model.zip                the model at the end of the budget (what ``--agent`` loads)
     curve.json, curve.png    held-out success rate against frames
@@ -190,7 +191,8 @@ def callbacks(request: TrainRequest, algo: Method, folder: Path, curve: Curve):
 
     class HeldOut(BaseCallback):
         def _on_training_start(self) -> None:
-            self.env = make_env(request.world, algo.reward, request.torch_threads)
+            self.env = make_env(request.world, algo.reward, request.torch_threads,
+                                wrapper=algo.wrapper())  # fresh goals, never the targets
             self.next = (self.num_timesteps // request.eval_every) * request.eval_every
             if curve.points and curve.points[-1]["frames"] >= self.next:
                 self.next += request.eval_every
@@ -232,7 +234,9 @@ def train(request: TrainRequest) -> dict:
         return run
     folder.mkdir(parents=True, exist_ok=True)
     write_run(folder, {**run, "key": key})
-    envs = vec_env(request.world, algo.reward, request.envs)
+    targets = algo.targets(world, request.seed)
+    envs = vec_env(request.world, algo.reward, request.envs, wrapper=algo.wrapper(),
+                   targets=targets)
     try:
         if checkpoint is None:
             model = algo.build(envs, request.seed, "cpu")
@@ -255,7 +259,8 @@ def train(request: TrainRequest) -> dict:
     run = {"key": key, "budget": {
         "frames": request.steps, "done": model.num_timesteps, "paper_frames": PAPER_FRAMES,
         "seconds": seconds + took,
-        "frames_per_s_last_session": (model.num_timesteps - frames) / took if took else 0.0}}
+        "frames_per_s_last_session": (model.num_timesteps - frames) / took if took else 0.0},
+        **({"targets": [list(t) for t in targets]} if targets else {})}
     write_run(folder, run)
     print(f"{folder}: {model.num_timesteps} frames, held-out success "
           f"{curve.points[-1]['success']:.2f}", file=sys.stderr)
