@@ -1,5 +1,6 @@
 """``pipelines/reproduce.py`` end to end on the tiny preset: build, train, evaluate (expert,
-LOC, no-LOC) and the report, each stage found up to date when run again."""
+LOC, no-LOC) and the report, each stage found up to date when run again; the ablation; and
+``pipelines/comparison.py``'s Table III beside ours (a tiny PPO run, a method not trained)."""
 
 import json
 import shutil
@@ -53,3 +54,40 @@ def test_the_ablation_trains_and_evaluates_each_row(tiny_models, tmp_path):
                 "| 5h8g-done (navigator-policy-done) |"):
         assert row in table
     assert "0.8847" in table and "not SPL as the paper defines it" in table
+
+
+def test_the_comparison_table_has_the_papers_rows_ours_and_what_is_not_trained(tiny_models,
+                                                                                tmp_path):
+    import importlib.util
+
+    from pano_policy.cli import main
+
+    data, shared = tiny_models
+    models = tmp_path / "models"  # a PPO run goes in: not into the session's models
+    shutil.copytree(shared, models)
+    assert main(["baseline", "train", "--method", "ppo", "--env", "house2", "--data", str(data),
+                 "--out", str(models), "--steps", "128", "--envs", "1", "--eval-every",
+                 "100000", "--eval-episodes", "1", "--no-progress"]) == 0
+    spec = importlib.util.spec_from_file_location("comparison",
+                                                  ROOT / "pipelines" / "comparison.py")
+    comparison = importlib.util.module_from_spec(spec)
+    sys.modules["comparison"] = comparison  # its dataclasses look their module up
+    spec.loader.exec_module(comparison)
+    argv = ["--env", "house2", "--episodes", "2", "--max-steps", "30", "--workers", "1",
+            "--data", str(data), "--models", str(models), "--evals", str(tmp_path / "evals"),
+            "--out", str(tmp_path / "out"), "--no-progress"]
+    assert comparison.main(argv) == 0
+    table = (tmp_path / "out" / "comparison.md").read_text()
+    for paper in ("0.2570", "0.3705", "0.6650", "0.5600", "0.2275", "8.853", "0.8715"):
+        assert paper in table  # Table III's rows, the navigator's averages
+    assert "| house2 | PPO | true position (≤ 0.5 m, like LOC) | 128 frames" in table
+    assert "| house2 | Ours (LOC) |" in table and "| house2 | Ours (no LOC) |" in table
+    assert "evaluated (2 ep.)" in table
+    ac = next(line for line in table.splitlines() if "actor-critic" in line)
+    assert "not trained" in ac and "baseline train --method actor-critic" in ac
+    assert "not installable here" in next(line for line in table.splitlines()
+                                          if "RTABMap" in line)
+    saved = json.loads((tmp_path / "out" / "comparison.json").read_text())
+    rows = {r["method"]: r for r in saved["rows"]}
+    assert rows["ppo"]["summary"]["success"]["n"] == 2 and rows["actor-critic"]["summary"] is None
+    assert rows["ppo"]["models"]["ppo"]["frames"] == 128

@@ -3,7 +3,9 @@
 Table "our performance" (400 episodes per environment): Success Rate, SPL, OOR for Ours (LOC)
 and Ours (no LOC). The ablation table (area1 subset, LOC goal check): success rate, the
 column headed "SPL" (its values exceed 1, so it is not SPL as defined; the paper does not say
-what it is), number of actions and timeout rate.
+what it is), number of actions and timeout rate. Table III (the comparison methods):
+Success, SPL, OOR averaged over the five environments; its navigator rows are the
+"average" row of the first table.
 """
 
 from __future__ import annotations
@@ -29,3 +31,15 @@ ABLATION: dict[str, tuple[float, float, float, float]] = {
     "25h8g-conv": (0.9025, 4.652, 556.202, 0.0975),
 }
 """pano_nav variant -> (success rate, "SPL" column, number of actions, timeout rate)."""
+
+COMPARISON: dict[str, tuple[float, float, float]] = {
+    "rtabmap": (0.2570, 0.1746, 25.89),
+    "actor-critic": (0.3705, 0.2363, 4.076),
+    "ppo": (0.6650, 0.5600, 3.753),
+    "dfp": (0.2275, 0.1642, 8.853),
+    "navigator-loc": RESULTS["average"]["loc"],
+    "navigator-no-loc": RESULTS["average"]["no-loc"],
+}
+"""Table III: method -> (success rate, SPL, OOR) averaged over the five environments, keyed by
+pano's names (the paper's "SAC" is the target-driven ``actor-critic``; the navigator's rows
+are the first table's averages, not a second copy)."""
