@@ -25,7 +25,7 @@ from concurrent.futures import Future, ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
 from typing import TYPE_CHECKING, Protocol
 
-from ..errors import PanoError
+from ..errors import PanoError, first_line
 
 if TYPE_CHECKING:
     from .config import BuildConfig
@@ -105,11 +105,6 @@ class LocalExecutor:
         self.shutdown(cancel=exc_type is not None)
 
 
-def _first_line(exc: BaseException) -> str:
-    text = str(exc).strip()
-    return text.splitlines()[0] if text else type(exc).__name__
-
-
 def _reachable(address: str) -> None:
     """Refuse at once a ``HOST:PORT`` nothing answers at (Ray itself would retry for
     minutes); ``auto`` is left to Ray, which says when no cluster runs here."""
@@ -163,7 +158,7 @@ class RayExecutor:
                     ray.init(address=address, logging_level=logging.WARNING)
                 except (ConnectionError, ValueError, RuntimeError) as exc:  # auth, version
                     raise PanoError(f"cannot join the Ray cluster at {address}: "
-                                    f"{_first_line(exc)}") from None
+                                    f"{first_line(exc)}") from None
         cpus = ray.cluster_resources().get("CPU", 0)
         if cpus < cpus_per_task:
             self.shutdown()
@@ -195,7 +190,7 @@ class RayExecutor:
             out.set_exception(exc.cause if isinstance(exc.cause, Exception) else exc)
         except (rx.WorkerCrashedError, rx.NodeDiedError, rx.OutOfMemoryError,
                 rx.ObjectLostError, rx.LocalRayletDiedError) as exc:
-            out.set_exception(WorkerLost(_first_line(exc)))
+            out.set_exception(WorkerLost(first_line(exc)))
         except BaseException as exc:  # cancelled, or Ray itself went away
             out.set_exception(WorkerLost(f"{type(exc).__name__}: {exc}"))
 
@@ -214,7 +209,7 @@ class RayExecutor:
             try:
                 problem = ray.get(ref)
             except ray.exceptions.RayError as exc:
-                problem = _first_line(exc)
+                problem = first_line(exc)
             if problem:
                 problems.append(f"node {address}: {problem}")
         if problems:

@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 from scipy import ndimage
 
-from ..errors import PanoError
+from ..errors import PanoError, first_line
 from ..hashing import files_sha256
 from .sources import ImportOptions, check_file
 from .spec import Box, Scene
@@ -39,7 +39,7 @@ def read_yaml(path: Path) -> dict:
     try:
         doc = yaml.safe_load(path.read_text())
     except (yaml.YAMLError, UnicodeDecodeError) as exc:
-        raise PanoError(f"{path}: not valid YAML ({str(exc).splitlines()[0]})") from None
+        raise PanoError(f"{path}: not valid YAML ({first_line(exc)})") from None
     if not isinstance(doc, dict):
         raise PanoError(f"{path}: not a map_server map (expected a mapping with image, "
                         "resolution, origin)")

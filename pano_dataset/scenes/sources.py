@@ -8,7 +8,7 @@ import re
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
-from ..errors import PanoError
+from ..errors import PanoError, first_line
 from ..paths import cache_dir
 
 MESH_SUFFIXES = (".obj", ".glb", ".gltf", ".ply")
@@ -110,8 +110,7 @@ def caught(exc: Exception) -> str:
     first line of its message); under ``debug()`` the exception is raised again instead."""
     if debug():
         raise exc
-    text = str(exc).strip()
-    return f"{type(exc).__name__}: {text.splitlines()[0]}" if text else type(exc).__name__
+    return f"{type(exc).__name__}: {first_line(exc)}" if str(exc).strip() else type(exc).__name__
 
 
 def check_file(path: Path) -> None:
