@@ -70,7 +70,8 @@ def cmd_baseline_train(args: argparse.Namespace) -> int:
         method=args.method, world=world, out=Path(args.out or models_home()), steps=args.steps,
         seed=args.seed, envs=args.envs or default_workers(),
         checkpoint_every=args.checkpoint_every, eval_every=args.eval_every,
-        eval_episodes=args.eval_episodes, progress=not args.no_progress))
+        eval_episodes=args.eval_episodes, collisions=args.collisions,
+        progress=not args.no_progress))
     return 0
 
 
@@ -170,6 +171,10 @@ def build_parser() -> argparse.ArgumentParser:
                     help="frames between the learning curve's points")
     bt.add_argument("--eval-episodes", type=int, default=10,
                     help="held-out episodes per curve point (default 10)")
+    bt.add_argument("--collisions", default="block",
+                    help="in training episodes a collision blocks the move and the episode goes "
+                         "on (block, Habitat's rule, the default) or ends it (end, the "
+                         "evaluation's rule)")
     bt.add_argument("--renderer", default="auto", help="auto, tiny or egl")
     bt.add_argument("--no-progress", action="store_true", help="no progress bar")
     bt.set_defaults(func=cmd_baseline_train)

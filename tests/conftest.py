@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import atexit
 import os
+import shutil
 import tempfile
 
 os.environ.setdefault("HF_HUB_OFFLINE", "1")
@@ -10,6 +12,7 @@ os.environ.setdefault("HF_DATASETS_OFFLINE", "1")
 # lerobot reads its dataset home at import time: point it (and the Hugging Face caches) at a
 # private folder before anything imports lerobot
 _home = tempfile.mkdtemp(prefix="pano-tests-")
+atexit.register(shutil.rmtree, _home, ignore_errors=True)
 os.environ["HF_LEROBOT_HOME"] = os.path.join(_home, "lerobot")
 os.environ["HF_DATASETS_CACHE"] = os.path.join(_home, "datasets-cache")
 

@@ -84,6 +84,32 @@ def test_wrapper_stops_by_position(wrapped_env):
     assert reward > 2.0  # the success bonus
 
 
+@pytest.mark.parametrize("collisions", ["end", "block"])
+def test_collisions_end_or_block_the_episode(collisions):
+    from pano_policy.evaluation.env import ImageNavEnv
+
+    env = ImageNavEnv("house2", resolution=32, renderer="tiny", collisions=collisions)
+    env.reset(seed=1)
+    for _ in range(400):  # forward until the first wall
+        before = env.pose
+        _, _, terminated, truncated, info = env.step(0)
+        if info["collided"]:
+            break
+    assert info["collided"] and info["collisions"] == 1 and env.pose == before
+    assert terminated == (collisions == "end") and not truncated
+    if collisions == "block":  # the episode goes on: a turn moves nobody into the wall
+        _, _, terminated, _, info = env.step(1)
+        assert not terminated and not info["collided"] and info["collisions"] == 1
+
+
+def test_unknown_collision_rule_is_refused():
+    from pano_dataset.errors import PanoError
+    from pano_policy.evaluation.env import ImageNavEnv
+
+    with pytest.raises(PanoError, match="choose one of end, block"):
+        ImageNavEnv("house2", resolution=32, renderer="tiny", collisions="slide")
+
+
 def _train(out, data, steps, *extra, method="ppo"):
     from pano_policy.cli import main
 
@@ -116,6 +142,7 @@ def test_ppo_trains_resumes_and_evaluates(tiny_build, tmp_path):
     run = json.loads((folder / "run.json").read_text())
     assert run["budget"]["done"] == 256 and run["budget"]["frames"] == 256
     assert run["key"]["resolution"] == 32 and run["key"]["from_datasets"]
+    assert run["key"]["collisions"] == "block"  # Habitat's training rule, the default
     assert (folder / "curve.png").is_file()
     assert json.loads((folder / "curve.json").read_text())[-1]["frames"] == 256
     # the same command: up to date; a larger budget continues with the count kept

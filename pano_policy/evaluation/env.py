@@ -3,7 +3,9 @@
 The robot starts at an episode's start and sees its RGBD camera and the goal's 8-view panorama;
 actions are ``Discrete(4)`` (forward 0.1 m, left 10°, right 10°, done: ``Action``). An
 episode ends (``terminated``) at ``done`` or at a collision (a failure: the paper's rule), and
-is cut (``truncated``) when the step limit is spent. ``info`` holds what a researcher (and the
+is cut (``truncated``) when the step limit is spent. ``collisions="block"`` (for training
+learners as Habitat does, never for evaluation) keeps an episode going after a collision: the
+robot stays where it was. ``info`` holds what a researcher (and the
 LOC variant, and the expert) may look at but a map-free agent must not: the pose, the
 collision flag, the straight and geodesic distances to the goal, the path driven.
 
@@ -34,6 +36,9 @@ RGB, DEPTH, GOAL_RGB, GOAL_DEPTH = "rgb", "depth", "goal_rgb", "goal_depth"
 """The observation's keys: the camera's RGB (H, W, 3) uint8 and depth (H, W) uint16 mm, and
 the goal panorama's (8, H, W, 3) and (8, H, W) views, first view at the goal's heading."""
 DEPTH_MM_MAX = 65535
+COLLISIONS = ("end", "block")
+"""What a collision does: ``end`` the episode as a failure (the paper's rule, the evaluation's),
+or ``block`` the move and go on (Habitat's training rule)."""
 
 
 class ImageNavEnv(gym.Env):
@@ -49,7 +54,11 @@ class ImageNavEnv(gym.Env):
     def __init__(self, env: str = "house1", episodes: str | Path | EpisodeSet | None = None,
                  resolution: int = 64, robot: RobotConfig | None = None,
                  renderer: str = "auto", step_limit: int | None = None,
-                 render_mode: str | None = None, world: EvalWorld | None = None) -> None:
+                 render_mode: str | None = None, world: EvalWorld | None = None,
+                 collisions: str = "end") -> None:
+        if collisions not in COLLISIONS:
+            raise PanoError(f"collisions {collisions!r}; choose one of {', '.join(COLLISIONS)}")
+        self.collisions = collisions
         if render_mode not in (None, *self.metadata["render_modes"]):
             raise PanoError(f"render_mode {render_mode!r}; choose rgb_array or None")
         if episodes is not None and not isinstance(episodes, EpisodeSet):
@@ -96,7 +105,7 @@ class ImageNavEnv(gym.Env):
         self._goal = (np.stack([v.rgb for v in goal_views]),
                       np.stack([v.depth for v in goal_views]))
         self.steps, self.path_length, self.collided, self.success = 0, 0.0, False, False
-        self.called_done = False
+        self.called_done, self.collision_count = False, 0
         self._geodesic = self.planner.distance((ep.start.x, ep.start.y))
         return self._observation(), self._info()
 
@@ -113,7 +122,9 @@ class ImageNavEnv(gym.Env):
         else:
             result = self.sim.step(action)
             self.path_length += before.distance_to(result.pose)
-            self.collided = terminated = result.collided
+            self.collided = result.collided
+            self.collision_count += result.collided
+            terminated = result.collided and self.collisions == "end"
         geodesic = self.planner.distance((self.sim.pose.x, self.sim.pose.y))
         reward = SLACK_REWARD + (self._geodesic - geodesic) + SUCCESS_REWARD * self.success
         self._geodesic = geodesic
@@ -139,6 +150,7 @@ class ImageNavEnv(gym.Env):
         ep, pose = self.episode, self.sim.pose
         return {"episode_id": ep.episode_id, "pose": pose.as_array(),
                 "goal": ep.goal.as_array(), "collided": self.collided,
+                "collisions": self.collision_count,
                 "distance_to_goal": pose.distance_to(ep.goal),
                 "geodesic_distance": self._geodesic, "path_length": self.path_length,
                 "steps": self.steps, "step_limit": self.limit, "success": self.success,

@@ -95,10 +95,11 @@ class TargetWorld(EvalWorld):
 
 
 def make_env(spec: WorldSpec, reward: str, threads: int = 1, *,
-             wrapper: type[PointGoalWrapper] = PointGoalWrapper, targets: Targets = ()
-             ) -> PointGoalWrapper:
+             wrapper: type[PointGoalWrapper] = PointGoalWrapper, targets: Targets = (),
+             collisions: str = "end") -> PointGoalWrapper:
     """The env of ``spec`` in this process under ``wrapper``, torch limited to ``threads``; its
-    random episodes go to ``targets`` where given."""
+    random episodes go to ``targets`` where given; ``collisions`` end episodes or block moves
+    (``ImageNavEnv``'s)."""
     import torch
 
     from pano_policy.evaluation.env import ImageNavEnv
@@ -107,7 +108,7 @@ def make_env(spec: WorldSpec, reward: str, threads: int = 1, *,
     world = spec.open()
     if targets:
         world = TargetWorld.of(world, targets)
-    return wrapper(ImageNavEnv(world.env, world=world), reward)
+    return wrapper(ImageNavEnv(world.env, world=world, collisions=collisions), reward)
 
 
 def env_factory(spec: WorldSpec, reward: str, **kwargs) -> Callable[[], PointGoalWrapper]:

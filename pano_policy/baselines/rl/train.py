@@ -29,6 +29,7 @@ from pano_dataset.build.config import check_count, default_workers
 from pano_dataset.errors import PanoError
 from pano_policy.baselines.rl.envs import HELD_OUT_SEED, WorldSpec, make_env, vec_env
 from pano_policy.baselines.rl.methods import Method, method
+from pano_policy.evaluation.env import COLLISIONS
 
 RUN, MODEL, CURVE, CHECKPOINTS = "run.json", "model.zip", "curve.json", "checkpoints"
 MIN_RESOLUTION = 16
@@ -66,6 +67,10 @@ class TrainRequest:
     """Held-out episodes per curve point."""
     torch_threads: int = 1
     """Torch threads of the learner process (``pipelines/bench_rl.py`` measures the choice)."""
+    collisions: str = "block"
+    """What a collision does in training episodes (``env.COLLISIONS``): ``block`` the move and
+    go on (Habitat's rule, which the paper's baselines were trained under), or ``end`` the
+    episode (the evaluation's rule, which the learning curve always uses)."""
     progress: bool = True
     """Show a progress bar."""
 
@@ -74,10 +79,21 @@ class TrainRequest:
         check_count("steps", self.steps, 1, "at least one frame")
         check_count("envs", self.envs, 1, "at least one env")
         check_count("seed", self.seed, 0, "a seed")
+        if self.collisions not in COLLISIONS:
+            raise PanoError(f"--collisions {self.collisions!r}; choose one of "
+                            f"{', '.join(COLLISIONS)}")
         for name in ("checkpoint_every", "eval_every", "eval_episodes", "torch_threads"):
             check_count(name.replace("_", "-"), getattr(self, name), 1, "at least one")
         if self.world.resolution is not None:
             check_count("resolution", self.world.resolution, MIN_RESOLUTION, "pixels a side")
+
+
+def quiet(model) -> None:
+    """Give ``model`` a logger that writes nothing: sb3's default makes a ``/tmp/SB3-<time>``
+    folder on every ``learn``; the run's record is ``run.json`` and the curve."""
+    from stable_baselines3.common.logger import Logger
+
+    model.set_logger(Logger(folder=None, output_formats=[]))
 
 
 def checkpoint_path(folder: Path, method_name: str, frames: int) -> Path:
@@ -107,7 +123,7 @@ def run_key(request: TrainRequest, algo: Method, world) -> dict:
         "config": algo.record(), "env": world.env, "scene_sha256": world.scene.sha256,
         "resolution": world.sim.resolution, "robot": world.sim.robot.to_dict(),
         "from_datasets": request.world.from_datasets(), "seed": request.seed,
-        "envs": request.envs}))
+        "envs": request.envs, "collisions": request.collisions}))
 
 
 def read_run(folder: Path) -> dict:
@@ -236,13 +252,14 @@ def train(request: TrainRequest) -> dict:
     write_run(folder, {**run, "key": key})
     targets = algo.targets(world, request.seed)
     envs = vec_env(request.world, algo.reward, request.envs, wrapper=algo.wrapper(),
-                   targets=targets)
+                   targets=targets, collisions=request.collisions)
     try:
         if checkpoint is None:
             model = algo.build(envs, request.seed, "cpu")
         else:
             model = algo.load(checkpoint, envs, "cpu")
             model.set_random_seed(request.seed + model.num_timesteps)  # new episodes, not again
+        quiet(model)
         curve = Curve(folder)
         seconds, frames = run.get("budget", {}).get("seconds", 0.0), model.num_timesteps
         start = time.perf_counter()
