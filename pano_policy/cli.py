@@ -111,7 +111,7 @@ def build_parser() -> argparse.ArgumentParser:
                                                 "robot, resolution and goal set)")
     e.add_argument("--agent", default="navigator",
                    help="navigator (default), expert, random, lerobot (any LeRobot policy "
-                        "folder, with --policy), ppo or actor-critic (a pano-policy baseline "
+                        "folder, with --policy), ppo, actor-critic or dfp (a pano-policy baseline "
                         "train run under --models, or --policy RUN_FOLDER)")
     e.add_argument("--variant", help="the navigator's goal check: no-loc (default: the learned "
                                      "goal checker), loc (the true position), policy-done")
@@ -150,8 +150,9 @@ def build_parser() -> argparse.ArgumentParser:
     bt = bsub.add_parser("train", help="train an RL baseline in the environment (resumable); "
                                        "evaluate it with pano-policy eval --agent METHOD")
     bt.add_argument("--method", required=True,
-                    help="ppo (RecurrentPPO after Habitat's PointNav baseline) or actor-critic "
-                         "(A2C, Zhu et al.'s target-driven siamese actor-critic)")
+                    help="ppo (RecurrentPPO after Habitat's PointNav baseline), actor-critic "
+                         "(A2C, Zhu et al.'s target-driven siamese actor-critic) or dfp "
+                         "(direct future prediction)")
     bt.add_argument("--env", required=True, help="a built-in environment or a scene file")
     bt.add_argument("--steps", type=int, default=1_000_000,
                     help="budget in frames (default 1M; the paper's: 20M); a larger one "

@@ -105,13 +105,9 @@ def evaluate_row(row: Row, args: argparse.Namespace, agent: str,
 
 def rl_row(args: argparse.Namespace, env: str, name: str) -> Row:
     """An RL baseline's row: trained (with ``--train``) where missing, then evaluated."""
-    from pano_policy.baselines.rl.methods import METHODS
     from pano_policy.baselines.rl.train import MODEL, read_run, run_folder
 
     row = Row(env, name)
-    if name not in METHODS:
-        row.state = "not implemented in pano yet (docs/baselines.md)"
-        return row
     folder = run_folder(args.models, env, name)
     if not (folder / MODEL).is_file() and args.train:
         argv = train_argv(args, env, name, args.train)

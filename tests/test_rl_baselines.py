@@ -291,3 +291,67 @@ def test_a_killed_ppo_training_resumes_from_its_newest_checkpoint(tiny_build, tm
     assert main([*args, "--steps", str(done + 256)]) == 0
     run = json.loads((folder / "run.json").read_text())
     assert run["budget"]["done"] == done + 256
+
+
+def test_dfp_targets_hand_computed():
+    from pano_policy.baselines.rl.dfp import future_targets
+
+    # geodesic and collisions at each of 3 steps' observations, then after the last action
+    measures = np.array([[3.0, 0], [2.9, 0], [2.9, 1], [2.8, 1]])
+    targets = future_targets(measures, offsets=(1, 2, 4)).reshape(3, 3, 2)
+    # step 0: +1 -> 2.9 (-0.1, 0); +2 -> 2.9 (-0.1, +1); +4 is past the end: the last (2.8, 1)
+    assert targets[0] == pytest.approx(np.array([[-0.1, 0], [-0.1, 1], [-0.2, 1]]))
+    # the last step: every offset sees the measurement after its action
+    assert targets[2] == pytest.approx(np.array([[-0.1, 0]] * 3))
+
+
+def test_dfp_acts_by_the_goal_weighted_prediction():
+    import torch
+
+    from pano_policy.baselines.rl.dfp import DFP, goal_vector
+    from pano_policy.baselines.rl.methods import DFPConfig
+
+    config = DFPConfig(offsets=(1, 2), offset_weights=(0.0, 1.0), measure_weights=(-1.0, -2.0))
+    assert goal_vector(config).tolist() == [0.0, 0.0, -1.0, -2.0]  # offset-major, as targets
+    model = DFP(None, config, size=16, inputs=3)
+    # action 1 is predicted to bring the goal 0.5 m nearer at +2 with one collision (score 0.5 -
+    # 2 = -1.5); action 2 to bring it 0.2 m nearer with none (score 0.2): action 2 is chosen
+    predicted = torch.tensor([[[0, 0, 0.0, 0], [0, 0, -0.5, 1], [9, 9, -0.2, 0]]])
+    model.net.forward = lambda *args: predicted
+    obs = {"rgbd": np.zeros((1, 16, 16, 4), np.uint8), "goal": np.zeros((1, 3), np.float32)}
+    assert model.scores(obs)[0] == pytest.approx([0.0, -1.5, 0.2])
+    assert model.predict(obs)[0].tolist() == [2]
+
+
+def test_dfp_replay_keeps_the_most_recent():
+    from pano_policy.baselines.rl.dfp import Replay
+
+    replay = Replay(capacity=4)
+    replay.add(x=np.arange(3))
+    replay.add(x=np.arange(3, 6))
+    assert replay.size == 4 and sorted(replay.arrays["x"].tolist()) == [2, 3, 4, 5]
+    assert set(replay.sample(np.random.default_rng(0), 50)["x"].tolist()) == {2, 3, 4, 5}
+
+
+def test_dfp_trains_resumes_and_evaluates(tiny_build, tmp_path):
+    import torch
+
+    from pano_policy.baselines.rl.methods import method
+    from pano_policy.baselines.rl.train import run_folder
+
+    data = tiny_build["panoramas"].parent
+    assert _train(tmp_path / "models", data, 300, method="dfp") == 0
+    folder = run_folder(tmp_path / "models", "house2", "dfp")
+    run = json.loads((folder / "run.json").read_text())
+    assert run["budget"]["done"] == 300 and run["key"]["config"]["method"] == "dfp"
+    first = method("dfp").load(folder / "model.zip")
+    assert first.num_timesteps == 300 and first.size == 32
+    assert _train(tmp_path / "models", data, 600, method="dfp") == 0  # continued
+    resumed = method("dfp").load(folder / "model.zip")
+    assert resumed.num_timesteps == 600
+    before, after = first.net.state_dict(), resumed.net.state_dict()
+    changed = [not torch.equal(before[k], after[k]) for k in before]
+    assert any(changed)  # it learned: the minibatch updates ran
+
+    results = _evaluate("dfp", tmp_path, data)
+    assert results["models"]["dfp"]["frames"] == 600

@@ -79,3 +79,8 @@ class ActorCriticAgent(RLAgent):
     name = "actor-critic"
     uses_info = ("the true pose and goal (done within 0.5 m of the goal); the network sees the "
                  "goal image, not the goal vector")
+
+
+@register_agent
+class DFPAgent(RLAgent):
+    name = "dfp"

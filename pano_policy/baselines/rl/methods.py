@@ -70,6 +70,41 @@ class ActorCriticConfig:
     """The reward (``rewards.REWARDS``): +10 at the goal, -0.01 a step."""
 
 
+@dataclass(frozen=True)
+class DFPConfig:
+    """Direct future prediction as Dosovitskiy and Koltun set it up (their network widths,
+    temporal offsets, goal weights, replay and optimiser), with navigation's measurements."""
+
+    offsets: tuple[int, ...] = (1, 2, 4, 8, 16, 32)
+    """Temporal offsets (frames) at which the future measurements are predicted."""
+    offset_weights: tuple[float, ...] = (0.0, 0.0, 0.0, 0.5, 0.5, 1.0)
+    """How much each offset's predicted change counts when choosing an action (theirs: the
+    last three, 0.5, 0.5, 1)."""
+    measure_weights: tuple[float, ...] = (-1.0, -1.0)
+    """The goal: weights of the changes of the predicted measurements (``MEASURES``: geodesic
+    metres to the goal, collisions); -1, -1: a collision costs as much as a metre."""
+    hidden: int = 512
+    """Width of the perception module's output and of the two streams' hidden layers."""
+    module_width: int = 128
+    """Width of the measurement and goal modules' three layers."""
+    learning_rate: float = 1e-4
+    """Adam's step size (theirs; β1 0.95, ε 1e-4)."""
+    batch_size: int = 64
+    """Experiences per minibatch (theirs)."""
+    replay: int = 20_000
+    """Most recent experiences kept to sample from (theirs)."""
+    frames_per_update: int = 8
+    """New frames between minibatch updates (each experience is drawn ~8 times)."""
+    explore_start: float = 1.0
+    """ε of the ε-greedy exploration at the first frame."""
+    explore_end: float = 0.05
+    """ε after ``explore_frames`` (kept from there on)."""
+    explore_frames: int = 200_000
+    """Frames over which ε falls linearly from ``explore_start`` to ``explore_end``."""
+    reward: str = "pointnav"
+    """Unused by the learner (DFP learns from measurements, not a reward); the wrapper's."""
+
+
 class Method:
     """A training method: builds a fresh model and loads a saved one; names the observation
     wrapper its envs and agent use, and the goals it trains on."""
@@ -162,6 +197,32 @@ class PPO(Method):
             gamma=c.gamma, gae_lambda=c.gae_lambda, clip_range=c.clip_range,
             ent_coef=c.ent_coef, vf_coef=c.vf_coef, max_grad_norm=c.max_grad_norm,
             policy_kwargs=policy_kwargs, seed=seed, device=device)
+
+
+@register_method
+class DirectFuturePrediction(Method):
+    """Dosovitskiy and Koltun's DFP (``dfp.DFP``, no library implements it): RGBD, the goal
+    vector and the goal weights in; the change of the geodesic distance to the goal and of
+    the collision count at 6 future offsets out, per action; the action whose prediction the
+    goal weights score best. Sees what PPO sees (``observation.MeasurementWrapper``)."""
+
+    name = "dfp"
+    config_class = DFPConfig
+
+    @staticmethod
+    def algorithm() -> type:
+        from pano_policy.baselines.rl.dfp import DFP
+
+        return DFP
+
+    @staticmethod
+    def wrapper() -> type:
+        from pano_policy.baselines.rl.observation import MeasurementWrapper
+
+        return MeasurementWrapper
+
+    def build(self, env, seed: int, device: str):
+        return self.algorithm()(env, self.config, seed=seed, device=device)
 
 
 @register_method

@@ -60,3 +60,46 @@ class SiameseCNN(BaseFeaturesExtractor):
     def forward(self, observations: dict[str, torch.Tensor]) -> torch.Tensor:
         pair = [self.encoder(observations[RGBD]), self.encoder(observations[TARGET])]
         return self.scene(self.fusion(torch.cat(pair, dim=1)))
+
+
+def leaky_mlp(width_in: int, widths: tuple[int, ...]) -> nn.Sequential:
+    """Fully connected layers of ``widths``, each followed by DFP's leaky ReLU (slope 0.2)."""
+    layers: list[nn.Module] = []
+    for width in widths:
+        layers += [nn.Linear(width_in, width), nn.LeakyReLU(0.2)]
+        width_in = width
+    return nn.Sequential(*layers)
+
+
+class DFPNetwork(nn.Module):
+    """Dosovitskiy and Koltun's DFP network: a perception module (RGBD through SimpleCNN and a
+    linear layer to ``hidden``), a measurement module and a goal module (3 layers of
+    ``module_width`` each), joined; an expectation stream and an action stream (``hidden``,
+    then the predictions), the action stream normalised to zero mean over the actions.
+    ``forward`` gives, per action, the predicted changes of the measurements at each offset
+    (batch, actions, offsets × measurements)."""
+
+    def __init__(self, size: int, inputs: int, actions: int, predictions: int,
+                 hidden: int = 512, module_width: int = 128) -> None:
+        super().__init__()
+        self.actions, self.predictions = actions, predictions
+        self.perception = image_encoder(spaces.Box(0, 255, (4, size, size)), hidden)
+        widths = (module_width,) * 3
+        self.measurement = leaky_mlp(inputs, widths)
+        self.goal = leaky_mlp(predictions, widths)
+        joint = hidden + 2 * module_width
+        self.expectation = nn.Sequential(leaky_mlp(joint, (hidden,)),
+                                         nn.Linear(hidden, predictions))
+        self.action = nn.Sequential(leaky_mlp(joint, (hidden,)),
+                                    nn.Linear(hidden, actions * predictions))
+
+    def forward(self, image: torch.Tensor, measurement: torch.Tensor, goal: torch.Tensor
+                ) -> torch.Tensor:
+        """``image``: (B, H, W, 4) uint8; ``measurement``: (B, inputs); ``goal``: (B,
+        predictions) or (predictions,)."""
+        pixels = image.permute(0, 3, 1, 2).float() / 255.0
+        goal = goal.expand(len(image), -1)
+        joint = torch.cat([self.perception(pixels), self.measurement(measurement),
+                           self.goal(goal)], dim=1)
+        action = self.action(joint).view(-1, self.actions, self.predictions)
+        return self.expectation(joint)[:, None] + action - action.mean(dim=1, keepdim=True)

@@ -12,6 +12,10 @@ and a stop by position.
   said for it as soon as the robot is within ``STOP_RADIUS`` (0.5 m) of the goal, as the
   navigator's LOC variant does.
 
+``MeasurementWrapper`` (DFP) adds ``measure``: the measurements DFP learns to predict, the
+geodesic distance to the goal (m) and the episode's collisions so far — training targets read
+from ``info`` as PPO's reward is, never an input of the network.
+
 ``TargetImageWrapper`` (the target-driven actor-critic, after Zhu et al.) gives ``target``
 instead of ``goal``: the goal panorama's first view (the view at the goal's heading) as RGBD
 like ``rgbd``, the one target image Zhu et al.'s network sees; it stops by position the same.
@@ -30,7 +34,9 @@ from pano_policy.baselines.rl.rewards import REWARDS, Reward
 from pano_policy.evaluation.env import DEPTH, GOAL_DEPTH, GOAL_RGB, RGB
 from pano_policy.evaluation.episodes import SUCCESS_RADIUS
 
-RGBD, GOAL, TARGET = "rgbd", "goal", "target"
+RGBD, GOAL, TARGET, MEASURE = "rgbd", "goal", "target", "measure"
+MEASURES = ("geodesic_distance", "collisions")
+"""What ``measure`` holds, by ``info`` key."""
 STOP_RADIUS = SUCCESS_RADIUS
 """Metres: within this of the goal the episode's ``done`` is said (LOC's rule)."""
 MOVES = 3
@@ -62,6 +68,12 @@ def observe_target(observation: dict, info: dict, depth_max: float) -> dict:
     """The target-driven observation: the camera's RGBD and the goal panorama's first view."""
     first = {RGB: observation[GOAL_RGB][0], DEPTH: observation[GOAL_DEPTH][0]}
     return {RGBD: rgbd(observation, depth_max), TARGET: rgbd(first, depth_max)}
+
+
+def observe_measures(observation: dict, info: dict, depth_max: float) -> dict:
+    """PPO's observation and the measurements (``MEASURES``) DFP predicts."""
+    return {**observe(observation, info, depth_max),
+            MEASURE: np.array([info[key] for key in MEASURES], np.float32)}
 
 
 def image_space(n: int) -> spaces.Box:
@@ -122,3 +134,15 @@ class TargetImageWrapper(PointGoalWrapper):
         n = env.observation_space[RGB].shape[0]
         return {RGBD: image_space(n), TARGET: image_space(n)}
 
+
+
+class MeasurementWrapper(PointGoalWrapper):
+    """DFP's view: PPO's ``{rgbd, goal}`` and ``measure`` (``MEASURES``); actions, stopping
+    and reward as ``PointGoalWrapper``'s."""
+
+    observe = staticmethod(observe_measures)
+
+    @staticmethod
+    def observation_spaces(env: gym.Env) -> dict[str, spaces.Space]:
+        point = PointGoalWrapper.observation_spaces(env)
+        return {**point, MEASURE: spaces.Box(0, np.inf, (len(MEASURES),), np.float32)}
