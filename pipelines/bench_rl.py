@@ -1,12 +1,15 @@
 """The RL baselines' training throughput beside the raw cost of its parts, in one run.
 
-    python pipelines/bench_rl.py --env house2 [--resolution 64] [--frames 2048] [--envs 2]
+    python pipelines/bench_rl.py --env house2 [--method ppo|actor-critic|dfp|all]
+                                 [--resolution 64] [--frames 2048] [--envs 2]
 
-Trains PPO (``pano-policy baseline train``'s method and env workers) for ``--frames`` and
-reports its frames/s, then, in this process, what one frame costs in each part of that loop:
-an env step with its render (the wrapped env, random actions, resets included), the policy's
-forward pass for a batch of ``--envs`` observations (per frame), and the PPO update over one
-rollout (per frame), with the learner's torch threads at 1 and at every core.
+For each method, trains it (``pano-policy baseline train``'s method, env workers and training
+collision rule) for ``--frames`` and reports its frames/s, then, in this process, what one
+frame costs in each part of that loop: an env step with its render (the method's wrapped env,
+random actions, resets included), the policy's forward pass for a batch of ``--envs``
+observations (per frame), and the learning update per frame (PPO and A2C: one update over a
+rollout, divided by its frames; DFP: one minibatch, divided by the frames between two), with
+the learner's torch threads at 1 and at every core.
 """
 
 from __future__ import annotations
@@ -20,12 +23,16 @@ import numpy as np
 
 from pano_dataset.build.config import default_workers
 from pano_policy.baselines.rl.envs import WorldSpec, make_env, vec_env
-from pano_policy.baselines.rl.methods import method
+from pano_policy.baselines.rl.methods import METHODS, Method, method
+from pano_policy.baselines.rl.train import TrainRequest, quiet
+
+COLLISIONS = TrainRequest.collisions
+"""The training collision rule, as ``baseline train`` uses by default."""
 
 
-def env_step_cost(spec: WorldSpec, reward: str, frames: int) -> float:
+def env_step_cost(spec: WorldSpec, algo: Method, frames: int) -> float:
     """Seconds per wrapped env step (render included), random actions, resets counted."""
-    env = make_env(spec, reward)
+    env = make_env(spec, algo.reward, wrapper=algo.wrapper(), collisions=COLLISIONS)
     env.reset(seed=0)
     rng = np.random.default_rng(0)
     start = time.perf_counter()
@@ -36,17 +43,34 @@ def env_step_cost(spec: WorldSpec, reward: str, frames: int) -> float:
     return (time.perf_counter() - start) / frames
 
 
-def learner_costs(spec: WorldSpec, envs: int, threads: int, repeats: int) -> dict[str, float]:
-    """Seconds per frame of the policy's forward pass (batch ``envs``) and of the PPO update
-    on one rollout, with ``threads`` torch threads."""
+def update_cost(model, envs: int, repeats: int) -> float:
+    """Seconds per frame of the learning update, after ``model`` has acted a little: sb3's
+    on-policy methods update once over a rollout of ``n_steps × envs`` frames, DFP once per
+    ``frames_per_update`` frames."""
+    if hasattr(model, "rollout_buffer"):
+        model.learn(model.n_steps * envs)  # fills the rollout buffer once
+        update, frames, repeats = model.train, model.n_steps * envs, 1
+    else:
+        model.learn(2 * model.config.batch_size + max(model.config.offsets) * envs)
+        update, frames = model._update, model.config.frames_per_update
+    start = time.perf_counter()
+    for _ in range(repeats):
+        update()
+    return (time.perf_counter() - start) / repeats / frames
+
+
+def learner_costs(spec: WorldSpec, algo: Method, envs: int, threads: int, repeats: int
+                  ) -> dict[str, float]:
+    """Seconds per frame of the policy's forward pass (batch ``envs``) and of the update,
+    with ``threads`` torch threads."""
     import torch
 
     torch.set_num_threads(threads)
-    algo = method("ppo")
-    venv = vec_env(spec, algo.reward, envs)
+    venv = vec_env(spec, algo.reward, envs, wrapper=algo.wrapper(), collisions=COLLISIONS)
     try:
         model = algo.build(venv, 0, "cpu")
-        model.learn(model.n_steps * envs)  # fills the rollout buffer once
+        quiet(model)
+        update = update_cost(model, envs, repeats // 10)
         obs = {k: np.repeat(v[None], envs, 0) for k, v in
                venv.observation_space.sample().items()}
         state, starts = None, np.ones(envs, bool)
@@ -55,20 +79,17 @@ def learner_costs(spec: WorldSpec, envs: int, threads: int, repeats: int) -> dic
             _, state = model.predict(obs, state, starts, deterministic=False)
             starts = np.zeros(envs, bool)
         forward = (time.perf_counter() - start) / repeats / envs
-        start = time.perf_counter()
-        model.train()
-        update = (time.perf_counter() - start) / (model.n_steps * envs)
     finally:
         venv.close()
     return {"forward": forward, "update": update}
 
 
-def loop_rate(spec: WorldSpec, envs: int, frames: int) -> float:
+def loop_rate(spec: WorldSpec, algo: Method, envs: int, frames: int) -> float:
     """Frames/s of ``baseline train`` (no checkpoints, one curve point at the end)."""
-    from pano_policy.baselines.rl.train import TrainRequest, train
+    from pano_policy.baselines.rl.train import train
 
     with tempfile.TemporaryDirectory() as out:
-        request = TrainRequest("ppo", spec, Path(out), steps=frames, envs=envs,
+        request = TrainRequest(algo.name, spec, Path(out), steps=frames, envs=envs,
                                checkpoint_every=10**9, eval_every=10**9, eval_episodes=1,
                                progress=False)
         return train(request)["budget"]["frames_per_s_last_session"]
@@ -77,26 +98,29 @@ def loop_rate(spec: WorldSpec, envs: int, frames: int) -> float:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--env", default="house2")
+    parser.add_argument("--method", default="all", help=f"{', '.join(METHODS)} or all")
     parser.add_argument("--resolution", type=int, default=64)
     parser.add_argument("--frames", type=int, default=2048, help="frames of the training run")
     parser.add_argument("--envs", type=int, default=default_workers())
     args = parser.parse_args()
     spec = WorldSpec(args.env, resolution=args.resolution, renderer="tiny")
-
-    rate = loop_rate(spec, args.envs, args.frames)
-    step = env_step_cost(spec, "pointnav", 500)
-    rows = [("training loop (baseline train)", 1 / rate),
-            ("env step + render (1 process)", step)]
-    for threads in sorted({1, default_workers()}):
-        costs = learner_costs(spec, args.envs, threads, 100)
-        rows += [(f"policy forward, batch {args.envs}, {threads} thread(s)", costs["forward"]),
-                 (f"PPO update per frame, {threads} thread(s)", costs["update"])]
-    print(f"\n{args.env} at {args.resolution}², {args.envs} env workers, "
-          f"{args.frames} training frames\n")
-    print("| part | ms / frame | frames/s |\n|---|---:|---:|")
-    for name, seconds in rows:
-        print(f"| {name} | {1000 * seconds:.2f} | {1 / seconds:,.0f} |")
-
+    names = list(METHODS) if args.method == "all" else [method(args.method).name]
+    print(f"\n{args.env} at {args.resolution}², {args.envs} env workers, {args.frames} "
+          f"training frames, collisions {COLLISIONS} in training\n")
+    print("| method | part | ms / frame | frames/s |\n|---|---|---:|---:|")
+    for name in names:
+        algo = method(name)
+        rows = [("training loop (baseline train)", 1 / loop_rate(spec, algo, args.envs,
+                                                                  args.frames)),
+                ("env step + render (1 process)", env_step_cost(spec, algo, 500))]
+        for threads in sorted({1, default_workers()}):
+            costs = learner_costs(spec, algo, args.envs, threads, 100)
+            rows += [(f"policy forward, batch {args.envs}, {threads} thread(s)",
+                      costs["forward"]),
+                     (f"update per frame, {threads} thread(s)", costs["update"])]
+        for part, seconds in rows:
+            print(f"| {name} | {part} | {1000 * seconds:.2f} | {1 / seconds:,.0f} |",
+                  flush=True)
 
 if __name__ == "__main__":
     main()
