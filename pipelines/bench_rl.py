@@ -95,14 +95,14 @@ def loop_rate(spec: WorldSpec, algo: Method, envs: int, frames: int) -> float:
         return train(request)["budget"]["frames_per_s_last_session"]
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--env", default="house2")
     parser.add_argument("--method", default="all", help=f"{', '.join(METHODS)} or all")
     parser.add_argument("--resolution", type=int, default=64)
     parser.add_argument("--frames", type=int, default=2048, help="frames of the training run")
     parser.add_argument("--envs", type=int, default=default_workers())
-    args = parser.parse_args()
+    args = parser.parse_args(argv)
     spec = WorldSpec(args.env, resolution=args.resolution, renderer="tiny")
     names = list(METHODS) if args.method == "all" else [method(args.method).name]
     print(f"\n{args.env} at {args.resolution}², {args.envs} env workers, {args.frames} "
@@ -121,6 +121,7 @@ def main() -> None:
         for part, seconds in rows:
             print(f"| {name} | {part} | {1000 * seconds:.2f} | {1 / seconds:,.0f} |",
                   flush=True)
+    return 0
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(main())

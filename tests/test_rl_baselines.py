@@ -355,3 +355,17 @@ def test_dfp_trains_resumes_and_evaluates(tiny_build, tmp_path):
 
     results = _evaluate("dfp", tmp_path, data)
     assert results["models"]["dfp"]["frames"] == 600
+
+
+def test_the_rl_benchmark_runs(capsys):
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "pipelines" / "bench_rl.py"
+    spec = importlib.util.spec_from_file_location("bench_rl", path)
+    bench = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench)
+    assert bench.main(["--method", "dfp", "--resolution", "32", "--frames", "64",
+                       "--envs", "1"]) == 0
+    out = capsys.readouterr().out
+    assert "| dfp | training loop (baseline train) |" in out and "update per frame" in out
