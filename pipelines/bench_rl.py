@@ -49,10 +49,11 @@ def update_cost(model, envs: int, repeats: int) -> float:
     ``frames_per_update`` frames."""
     if hasattr(model, "rollout_buffer"):
         model.learn(model.n_steps * envs)  # fills the rollout buffer once
-        update, frames, repeats = model.train, model.n_steps * envs, 1
+        update, frames, repeats = model.train, model.n_steps * envs, 2
     else:
         model.learn(2 * model.config.batch_size + max(model.config.offsets) * envs)
         update, frames = model._update, model.config.frames_per_update
+    update()  # warm-up: the first pass allocates
     start = time.perf_counter()
     for _ in range(repeats):
         update()
@@ -84,12 +85,14 @@ def learner_costs(spec: WorldSpec, algo: Method, envs: int, threads: int, repeat
     return {"forward": forward, "update": update}
 
 
-def loop_rate(spec: WorldSpec, algo: Method, envs: int, frames: int) -> float:
-    """Frames/s of ``baseline train`` (no checkpoints, one curve point at the end)."""
+def loop_rate(spec: WorldSpec, algo: Method, envs: int, frames: int, threads: int) -> float:
+    """Frames/s of ``baseline train`` with ``threads`` learner torch threads (no checkpoints,
+    one curve point at the end)."""
     from pano_policy.baselines.rl.train import train
 
     with tempfile.TemporaryDirectory() as out:
         request = TrainRequest(algo.name, spec, Path(out), steps=frames, envs=envs,
+                               torch_threads=threads,
                                checkpoint_every=10**9, eval_every=10**9, eval_episodes=1,
                                progress=False)
         return train(request)["budget"]["frames_per_s_last_session"]
@@ -110,10 +113,12 @@ def main(argv: list[str] | None = None) -> int:
     print("| method | part | ms / frame | frames/s |\n|---|---|---:|---:|")
     for name in names:
         algo = method(name)
-        rows = [("training loop (baseline train)", 1 / loop_rate(spec, algo, args.envs,
-                                                                  args.frames)),
-                ("env step + render (1 process)", env_step_cost(spec, algo, 500))]
-        for threads in sorted({1, default_workers()}):
+        threads_tried = sorted({1, default_workers()})
+        rows = [(f"training loop (baseline train), {threads} thread(s)",
+                 1 / loop_rate(spec, algo, args.envs, args.frames, threads))
+                for threads in threads_tried]
+        rows.append(("env step + render (1 process)", env_step_cost(spec, algo, 500)))
+        for threads in threads_tried:
             costs = learner_costs(spec, algo, args.envs, threads, 100)
             rows += [(f"policy forward, batch {args.envs}, {threads} thread(s)",
                       costs["forward"]),

@@ -368,4 +368,5 @@ def test_the_rl_benchmark_runs(capsys):
     assert bench.main(["--method", "dfp", "--resolution", "32", "--frames", "64",
                        "--envs", "1"]) == 0
     out = capsys.readouterr().out
-    assert "| dfp | training loop (baseline train) |" in out and "update per frame" in out
+    assert "| dfp | training loop (baseline train), 1 thread(s) |" in out
+    assert "update per frame" in out

@@ -65,8 +65,9 @@ class TrainRequest:
     """Frames between the learning curve's points."""
     eval_episodes: int = 10
     """Held-out episodes per curve point."""
-    torch_threads: int = 1
-    """Torch threads of the learner process (``pipelines/bench_rl.py`` measures the choice)."""
+    torch_threads: int = field(default_factory=default_workers)
+    """Torch threads of the learner process: every core (``pipelines/bench_rl.py`` measures
+    the choice: the env workers wait while the learner updates)."""
     collisions: str = "block"
     """What a collision does in training episodes (``env.COLLISIONS``): ``block`` the move and
     go on (Habitat's rule, which the paper's baselines were trained under), or ``end`` the
