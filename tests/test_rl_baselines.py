@@ -150,6 +150,9 @@ def test_ppo_trains_resumes_and_evaluates(tiny_build, tmp_path):
     assert _train(tmp_path / "models", data, 512) == 0
     run = json.loads((folder / "run.json").read_text())
     assert run["budget"]["done"] == 512
+    # the curve: the untrained model at 0, each session's end; none repeated on resuming
+    curve = json.loads((folder / "curve.json").read_text())
+    assert [p["frames"] for p in curve] == [0, 256, 512]
     # another seed in the same folder is refused in one line
     assert _train(tmp_path / "models", data, 768, "--seed", "1") == 2
 

@@ -213,6 +213,7 @@ def callbacks(request: TrainRequest, algo: Method, folder: Path, curve: Curve):
             self.next = (self.num_timesteps // request.eval_every) * request.eval_every
             if curve.points and curve.points[-1]["frames"] >= self.next:
                 self.next += request.eval_every
+            self._on_step()  # a fresh run's first point: the untrained model, at 0 frames
 
         def _on_step(self) -> bool:
             if self.num_timesteps >= self.next:
