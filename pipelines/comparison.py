@@ -10,7 +10,8 @@ reused). The navigator needs its models (``pipelines/reproduce.py`` makes them);
 baseline is its run under ``<models>/pano/<env>-<method>`` (``pano-policy baseline train``):
 one not trained is a row saying so, with the command that trains it. RTABMap's row is empty
 (not installable here: docs/baselines.md). The table goes to ``<out>/comparison.md`` with
-``comparison.json``.
+``comparison.json``, and the RL runs' learning curves (held-out success against frames, one
+panel per environment) to ``<out>/curves.png``.
 """
 
 from __future__ import annotations
@@ -172,6 +173,39 @@ def table(rows: list[Row]) -> str:
     return "\n".join(lines) + "\n"
 
 
+def plot_curves(args: argparse.Namespace, envs: list[str], path: Path) -> bool:
+    """Every trained RL run's held-out success against frames, a panel per environment, the
+    paper's budget noted; False (and no file) when no run has a curve."""
+    from pano_policy.baselines.rl.methods import METHODS
+    from pano_policy.baselines.rl.train import CURVE, PAPER_FRAMES, run_folder
+
+    curves = {(env, name): json.loads(f.read_text()) for env in envs for name in METHODS
+              if (f := run_folder(args.models, env, name) / CURVE).is_file()}
+    if not curves:
+        return False
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    shown = [env for env in envs if any(e == env for e, _ in curves)]
+    fig, axes = plt.subplots(1, len(shown), figsize=(4.5 * len(shown), 3.4), squeeze=False)
+    for ax, env in zip(axes[0], shown, strict=True):
+        for (e, name), points in curves.items():
+            if e == env:
+                ax.plot([p["frames"] for p in points], [p["success"] for p in points], "o-",
+                        label=LABELS[name], markersize=3)
+        ax.set(title=env, xlabel=f"frames (paper: {PAPER_FRAMES:,})",
+               ylabel="held-out success", ylim=(-0.02, 1.02))
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return True
+
+
 def _mean(values: list[float | None]) -> float:
     kept = [v for v in values if v is not None]
     return sum(kept) / len(kept) if kept else math.nan
@@ -217,6 +251,11 @@ def main(argv: list[str] | None = None) -> int:
             "within 0.5 m), as the paper set them up: compare them with the LOC row. Their "
             "budget is the frames they trained (run.json); the paper's was 20M.\n",
             "## Commands\n", "```", *(c for r in rows for c in r.commands), "```"]
+    if plot_curves(args, envs, args.out / "curves.png"):
+        text += ["\n## Learning curves\n", "Held-out success against training frames (each "
+                 "run's curve.json: fresh goals, the evaluation's collision rule, "
+                 "`--eval-episodes` episodes a point):\n",
+                 "![learning curves](curves.png)"]
     write_text(args.out / "comparison.md", "\n".join(text) + "\n")
     write_text(args.out / "comparison.json", json.dumps(
         {"envs": envs, "paper": COMPARISON,

@@ -91,3 +91,4 @@ def test_the_comparison_table_has_the_papers_rows_ours_and_what_is_not_trained(t
     rows = {r["method"]: r for r in saved["rows"]}
     assert rows["ppo"]["summary"]["success"]["n"] == 2 and rows["actor-critic"]["summary"] is None
     assert rows["ppo"]["models"]["ppo"]["frames"] == 128
+    assert (tmp_path / "out" / "curves.png").is_file() and "![learning curves]" in table
