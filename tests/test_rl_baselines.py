@@ -64,6 +64,21 @@ def test_wrapper_passes_check_env(wrapped_env):
     assert wrapped_env.action_space.n == 3
 
 
+@pytest.mark.filterwarnings("ignore:.*different from the unwrapped version")
+def test_dfp_wrapper_passes_check_env_and_measures(wrapped_env):
+    from gymnasium.utils.env_checker import check_env
+
+    from pano_policy.baselines.rl.envs import WorldSpec, make_env
+    from pano_policy.baselines.rl.observation import MeasurementWrapper
+
+    env = make_env(WorldSpec("house2", resolution=32, renderer="tiny"), "pointnav",
+                   wrapper=MeasurementWrapper, collisions="block")
+    check_env(env, skip_render_check=True)
+    obs, info = env.reset(seed=2)
+    assert obs["measure"].tolist() == pytest.approx([info["geodesic_distance"], 0.0])
+    assert set(obs) == {"rgbd", "goal", "measure"}
+
+
 def test_wrapper_stops_by_position(wrapped_env):
     from pano_dataset.sim.pose import Pose2D
     from pano_policy.baselines.rl.observation import STOP_RADIUS

@@ -32,7 +32,7 @@ from gymnasium import spaces
 from pano_dataset.sim.actions import Action
 from pano_policy.baselines.rl.rewards import REWARDS, Reward
 from pano_policy.evaluation.env import DEPTH, GOAL_DEPTH, GOAL_RGB, RGB
-from pano_policy.evaluation.episodes import SUCCESS_RADIUS
+from pano_policy.evaluation.episodes import STEP_LIMITS, SUCCESS_RADIUS
 
 RGBD, GOAL, TARGET, MEASURE = "rgbd", "goal", "target", "measure"
 MEASURES = ("geodesic_distance", "collisions")
@@ -144,5 +144,8 @@ class MeasurementWrapper(PointGoalWrapper):
 
     @staticmethod
     def observation_spaces(env: gym.Env) -> dict[str, spaces.Space]:
-        point = PointGoalWrapper.observation_spaces(env)
-        return {**point, MEASURE: spaces.Box(0, np.inf, (len(MEASURES),), np.float32)}
+        navmap = env.unwrapped.world.navmap
+        longest = math.sqrt(2) * navmap.resolution * float(navmap.free.sum())  # a cell once each
+        high = np.array([longest, max(STEP_LIMITS)], np.float32)
+        return {**PointGoalWrapper.observation_spaces(env),
+                MEASURE: spaces.Box(np.zeros(2, np.float32), high, dtype=np.float32)}
