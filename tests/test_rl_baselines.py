@@ -331,6 +331,8 @@ def test_dfp_acts_by_the_goal_weighted_prediction():
 
     config = DFPConfig(offsets=(1, 2), offset_weights=(0.0, 1.0), measure_weights=(-1.0, -2.0))
     assert goal_vector(config).tolist() == [0.0, 0.0, -1.0, -2.0]  # offset-major, as targets
+    with pytest.raises(ValueError, match="one offset weight per offset"):
+        DFPConfig(offsets=(1, 2))
     model = DFP(None, config, size=16, inputs=3)
     # action 1 is predicted to bring the goal 0.5 m nearer at +2 with one collision (score 0.5 -
     # 2 = -1.5); action 2 to bring it 0.2 m nearer with none (score 0.2): action 2 is chosen

@@ -113,6 +113,7 @@ class DFP:
         return self.env
 
     def epsilon(self) -> float:
+        """The exploration rate at the current frame."""
         c = self.config
         done = min(1.0, self.num_timesteps / c.explore_frames)
         return c.explore_start + (c.explore_end - c.explore_start) * done

@@ -104,6 +104,14 @@ class DFPConfig:
     reward: str = "pointnav"
     """Unused by the learner (DFP learns from measurements, not a reward); the wrapper's."""
 
+    def __post_init__(self) -> None:
+        from pano_policy.baselines.rl.observation import MEASURES
+
+        if len(self.offset_weights) != len(self.offsets):
+            raise ValueError("DFPConfig: one offset weight per offset")
+        if len(self.measure_weights) != len(MEASURES):
+            raise ValueError(f"DFPConfig: one measure weight per measurement {MEASURES}")
+
 
 class Method:
     """A training method: builds a fresh model and loads a saved one; names the observation
