@@ -1,11 +1,12 @@
 """The trained RL baselines as agents of ``pano-policy eval`` (``--agent ppo``, ``--agent
-actor-critic``): the run folder
+actor-critic``, ``--agent dfp``): the run folder
 ``<models>/pano/<env>-<method>/`` (``pano-policy baseline train --out <models>``) driving
 through the same harness, episode files and measures as the navigator.
 
 They read the true pose and goal and say ``done`` within 0.5 m of the goal, as the paper set
-these methods up; what their network sees is their method's wrapper's (PPO: the relative goal
-vector; the actor-critic: the goal image only); a recurrent state starts afresh each episode.
+these methods up; what their network sees is their method's wrapper's (PPO and DFP: the
+relative goal vector; the actor-critic: the goal image only); a recurrent state starts afresh
+each episode.
 """
 
 from __future__ import annotations
