@@ -14,7 +14,9 @@ settings as training has them (printed):
    memory; the difference is the data loading and bookkeeping share;
 2. the embedding cache written for the whole bundle (trajectories, panoramas, goal pairs:
    PNG decode + encode + float16 store, into a fresh cache folder) in frames/s, beside the
-   encoder's forward on in-memory frames of the same batch size.
+   encoder's forward on in-memory frames of the same batch size, both as one stream on
+   torch's threads and as a stream per core with one thread each (the cache's way); the
+   cache's rate is compared with the faster.
 """
 
 from __future__ import annotations
@@ -56,23 +58,48 @@ def train_rates(task, batches: int) -> tuple[float, float]:
     return pipeline, raw
 
 
-def encode_rates(task) -> tuple[float, float, int]:
-    """(cache frames/s over the bundle, raw encoder frames/s, frames)."""
+def raw_encoder_rates(encoder, resolution: int, batches: int = 10) -> tuple[float, float]:
+    """The encoder's forward on in-memory frames, ``ROW_BATCH`` a batch, in frames/s: one
+    stream on torch's threads, and a stream per core with one thread each (how the cache
+    encodes: ``arrays.map_images``)."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    from pano_dataset.build.config import default_workers
     from pano_dataset.read.arrays import ROW_BATCH
+
+    x = torch.rand(ROW_BATCH, 4, resolution, resolution)
+
+    @torch.inference_mode()
+    def forwards(n: int) -> None:
+        for _ in range(n):
+            encoder(x)
+
+    forwards(1)
+    t0 = time.perf_counter()
+    forwards(batches)
+    single = batches * ROW_BATCH / (time.perf_counter() - t0)
+    cores, threads = default_workers(), torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        with ThreadPoolExecutor(cores) as pool:
+            list(pool.map(forwards, [1] * cores))
+            t0 = time.perf_counter()
+            list(pool.map(forwards, [batches] * cores))
+            streams = cores * batches * ROW_BATCH / (time.perf_counter() - t0)
+    finally:
+        torch.set_num_threads(threads)
+    return single, streams
+
+
+def encode_rates(task) -> tuple[float, tuple[float, float], int]:
+    """(cache frames/s over the bundle, the raw encoder rates, frames)."""
     from pano_policy.training import cache
     from pano_policy.training.data import find_sources
 
     encoder = task.autoencoder.encoder.eval()
     sources = find_sources(task.request.data, task.request.env,
                            ["trajectories", "panoramas", "goal_pairs"])
-    r = task.resolution
-    x = torch.rand(ROW_BATCH, 4, r, r)
-    with torch.no_grad():
-        encoder(x)
-        t0 = time.perf_counter()
-        for _ in range(10):
-            encoder(x)
-        raw = 10 * ROW_BATCH / (time.perf_counter() - t0)
+    raw = raw_encoder_rates(encoder, task.resolution)
     with tempfile.TemporaryDirectory() as tmp:
         os.environ["PANO_CACHE_DIR"] = tmp
         frames, t0 = 0, time.perf_counter()
@@ -108,10 +135,12 @@ def main() -> None:
         pipeline, raw = train_rates(task, args.batches)
         print(f"| {task.type_name} | {task.schedule.batch_size} | {pipeline:,.0f} | {raw:,.0f} "
               f"| {1 - pipeline / raw:.0%} |", flush=True)
-    rate, raw, frames = encode_rates(tasks["nav"])
+    rate, (single, streams), frames = encode_rates(tasks["nav"])
+    best = max(single, streams)
     print(f"\nembedding cache, whole bundle ({frames:,} frames): {rate:,.0f} frames/s; raw "
-          f"encoder forward {raw:,.0f} frames/s ({rate / raw:.0%} of it)")
-
+          f"encoder forward {single:,.0f} frames/s (one stream, {torch.get_num_threads()} "
+          f"threads), {streams:,.0f} frames/s (a stream per core, 1 thread each): the cache "
+          f"runs at {rate / best:.0%} of the faster")
 
 if __name__ == "__main__":
     main()

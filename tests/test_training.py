@@ -100,6 +100,29 @@ def test_the_embedding_cache_is_keyed_by_autoencoder_and_dataset(trained, tmp_pa
     assert cache_key(_ae_sha(out), open_source(copied, "trajectories")) != key
 
 
+def test_the_embedding_cache_holds_each_frames_embedding_in_index_order(trained, tmp_path,
+                                                                       monkeypatch):
+    import torch
+
+    from pano_dataset.read import arrays
+    from pano_policy.policies.encoder import Encoder, EncoderConfig
+    from pano_policy.training import cache
+    from pano_policy.training.data import open_source
+
+    monkeypatch.setenv("PANO_CACHE_DIR", str(tmp_path))
+    monkeypatch.setattr(arrays, "ROW_BATCH", 5)  # batches encoded on several threads at once
+    source = open_source(trained[0] / "house2-trajectories", "trajectories")
+    torch.manual_seed(0)
+    encoder = Encoder(EncoderConfig(resolution=source.resolution, num_layers=5)).eval()
+    threads = torch.get_num_threads()
+    cached = cache.embeddings(source, encoder, "a" * 64, progress=False)
+    assert torch.get_num_threads() == threads  # the encoding's one thread per stream undone
+    with torch.no_grad():
+        want = torch.cat([encoder.embed(rgb, depth) for rgb, depth in source.images()])
+    assert cached.shape == tuple(want.shape)
+    np.testing.assert_allclose(cached.astype(np.float32), want.numpy(), rtol=1e-2, atol=1e-3)
+
+
 def test_a_foreign_embedding_cache_is_refused(trained, tmp_path, capsys):
     from pano_dataset.paths import cache_dir
     from pano_policy.training.cache import cache_folder
@@ -227,20 +250,24 @@ def test_the_paper_split_holds_out_random_training_goal_data(trained):
     assert len(p.test) == round(0.1 * (len(p.train) + len(p.test)))
 
 
-def test_background_keeps_order_and_raises_the_producers_error():
-    from pano_policy.training.data import background
+def test_images_mapped_on_every_core_keep_their_order_and_raise_a_workers_error(
+        trained, monkeypatch):
+    from pano_dataset.read import arrays
 
-    assert list(background(iter(range(50)), ahead=3)) == list(range(50))
+    root = trained[0] / "house2-trajectories"
+    monkeypatch.setattr(arrays, "ROW_BATCH", 7)  # many batches, several in flight at once
+    whole = list(arrays.images(root))
+    assert len(whole) > 8
+    mapped = list(arrays.map_images(root, lambda rgb, depth: (rgb, depth), workers=3))
+    assert len(mapped) == len(whole)
+    for (rgb, depth), (want_rgb, want_depth) in zip(mapped, whole, strict=True):
+        assert np.array_equal(rgb, want_rgb) and np.array_equal(depth, want_depth)
 
-    def broken():
-        yield 1
+    def broken(rgb, depth):
         raise OSError("disk gone")
 
-    got = []
     with pytest.raises(OSError, match="disk gone"):
-        for item in background(broken()):
-            got.append(item)
-    assert got == [1]
+        list(arrays.map_images(root, broken, workers=2))
 
 
 def test_a_model_loads_only_as_what_it_is_and_with_its_autoencoder(trained):
@@ -265,7 +292,8 @@ def test_the_training_benchmark_runs_on_a_tiny_build(trained):
                             capture_output=True,
                             text=True, timeout=300)
     assert result.returncode == 0, result.stderr[-2000:]
-    for name in ("pano_autoencoder", "pano_nav", "pano_goal_checker", "embedding cache"):
+    for name in ("pano_autoencoder", "pano_nav", "pano_goal_checker", "embedding cache",
+                 "a stream per core"):
         assert name in result.stdout
 
 

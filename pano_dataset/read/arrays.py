@@ -4,7 +4,7 @@ decodes and formats every row again on every pass)."""
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import numpy as np
@@ -40,17 +40,49 @@ def column(root: Path, name: str) -> np.ndarray:
     return vectors(root, name)[:, 0]
 
 
-def images(root: Path) -> Iterator[tuple[np.ndarray, np.ndarray]]:
-    """The frames in index order, ``ROW_BATCH`` at a time: uint8 (n, H, W, 3) RGB and
-    uint16 (n, H, W) depth in mm, decoded from the stored PNGs."""
+def encoded_images(root: Path) -> Iterator[tuple[list[bytes], list[bytes]]]:
+    """The frames in index order, ``ROW_BATCH`` at a time, as stored: the RGB and the depth
+    PNGs' bytes (``decode_images`` decodes a batch)."""
     import pyarrow.parquet as pq
 
     for path in data_files(root):
         for batch in pq.ParquetFile(path).iter_batches(batch_size=ROW_BATCH, columns=[RGB, DEPTH]):
-            rgb = batch.column(RGB).field("bytes").to_pylist()
-            depth = batch.column(DEPTH).field("bytes").to_pylist()
-            yield (np.stack([decode_rgb(b) for b in rgb]),
-                   np.stack([decode_depth(b) for b in depth]))
+            yield batch.column(RGB).field("bytes").to_pylist(), batch.column(DEPTH).field(
+                "bytes").to_pylist()
+
+
+def decode_images(rgb: list[bytes], depth: list[bytes]) -> tuple[np.ndarray, np.ndarray]:
+    """A batch of stored frames decoded: uint8 (n, H, W, 3) RGB and uint16 (n, H, W) mm."""
+    return np.stack([decode_rgb(b) for b in rgb]), np.stack([decode_depth(b) for b in depth])
+
+
+def images(root: Path) -> Iterator[tuple[np.ndarray, np.ndarray]]:
+    """The frames in index order, ``ROW_BATCH`` at a time: uint8 (n, H, W, 3) RGB and
+    uint16 (n, H, W) depth in mm, decoded from the stored PNGs."""
+    for batch in encoded_images(root):
+        yield decode_images(*batch)
+
+
+def map_images[T](root: Path, fn: Callable[[np.ndarray, np.ndarray], T],
+                  workers: int | None = None) -> Iterator[T]:
+    """``fn(rgb, depth)`` of each decoded batch of ``images(root)``, in index order, computed
+    on ``workers`` threads (default: every core), each decoding its own batches: PNG inflate
+    and torch both free the GIL, so the threads run on all cores at once. At most two batches
+    per thread are in flight."""
+    from collections import deque
+    from concurrent.futures import ThreadPoolExecutor
+
+    from ..build.config import default_workers
+
+    workers = workers or default_workers()
+    pending: deque = deque()
+    with ThreadPoolExecutor(workers, thread_name_prefix="pano-images") as pool:
+        for batch in encoded_images(root):
+            pending.append(pool.submit(lambda b: fn(*decode_images(*b)), batch))
+            if len(pending) >= 2 * workers:
+                yield pending.popleft().result()
+        while pending:
+            yield pending.popleft().result()
 
 
 def panorama_rows(goal: np.ndarray, view: np.ndarray, views: int) -> np.ndarray:

@@ -21,7 +21,7 @@ from pano_dataset.errors import PanoError
 from pano_dataset.hashing import json_sha256
 from pano_dataset.paths import cache_dir
 from pano_policy.policies.encoder import Encoder
-from pano_policy.training.data import Source, background, built_once
+from pano_policy.training.data import Source, built_once
 
 CACHE_FORMAT = 1
 DTYPE = np.float16  # half the disk and page cache of float32; the heads train in float32
@@ -62,7 +62,6 @@ def _read(folder: Path, source: Source, autoencoder_sha256: str, dim: int) -> np
     return values
 
 
-@torch.no_grad()
 def _encode_into(source: Source, encoder: Encoder, autoencoder_sha256: str, folder: Path,
                  progress: bool) -> None:
     from tqdm import tqdm
@@ -74,14 +73,24 @@ def _encode_into(source: Source, encoder: Encoder, autoencoder_sha256: str, fold
                                     (source.frames, encoder.config.embedding_dim))
     was_training = encoder.training
     encoder.eval()
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)  # a stream per core (data.Source.map_images), one thread each
+
+    @torch.inference_mode()  # per thread: torch's grad mode is thread-local
+    def encode(rgb: np.ndarray, depth: np.ndarray) -> np.ndarray:
+        return encoder.embed(rgb, depth).cpu().numpy().astype(DTYPE)
+
     at = 0
-    with tqdm(total=source.frames, desc=f"embed {source.root.name}", unit="frame",
-              disable=not progress, leave=False) as bar:
-        for rgb, depth in background(source.images()):
-            out[at:at + len(rgb)] = encoder.embed(rgb, depth).cpu().numpy().astype(DTYPE)
-            at += len(rgb)
-            bar.update(len(rgb))
-    encoder.train(was_training)
+    try:
+        with tqdm(total=source.frames, desc=f"embed {source.root.name}", unit="frame",
+                  disable=not progress, leave=False) as bar:
+            for values in source.map_images(encode):
+                out[at:at + len(values)] = values
+                at += len(values)
+                bar.update(len(values))
+    finally:
+        torch.set_num_threads(threads)
+        encoder.train(was_training)
     if at != source.frames:
         raise PanoError(f"{source.root}: {at} frames in the data files, the manifest says "
                         f"{source.frames}")

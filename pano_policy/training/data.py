@@ -9,10 +9,8 @@ Training reads pano's roots through their parquet files (Arrow), not item by ite
 from __future__ import annotations
 
 import json
-import queue
 import shutil
-import threading
-from collections.abc import Callable, Iterable, Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -88,26 +86,10 @@ class Source:
         """The frames in index order, decoded a batch at a time (``arrays.images``)."""
         return arrays.images(self.root)
 
-
-def background(items: Iterable, ahead: int = 2) -> Iterator:
-    """``items`` produced by a thread, up to ``ahead`` in advance: PNG decoding (which frees
-    the GIL) overlaps the consumer's encoding. An error in the thread is raised here."""
-    box: queue.Queue = queue.Queue(maxsize=ahead)
-    done = object()
-
-    def produce() -> None:
-        try:
-            for item in items:
-                box.put(item)
-        except BaseException as exc:  # handed to the consumer
-            box.put(exc)
-        box.put(done)
-
-    threading.Thread(target=produce, daemon=True).start()
-    while (item := box.get()) is not done:
-        if isinstance(item, BaseException):
-            raise item
-        yield item
+    def map_images[T](self, fn: Callable[[np.ndarray, np.ndarray], T]) -> Iterator[T]:
+        """``fn(rgb, depth)`` of each decoded batch, in index order, on every core
+        (``arrays.map_images``)."""
+        return arrays.map_images(self.root, fn)
 
 
 def built_once(done: Path, build: Callable[[], None]) -> None:
@@ -177,7 +159,7 @@ def _decode_into(source: Source, folder: Path, progress: bool) -> None:
     at = 0
     with tqdm(total=n, desc=f"decode {source.root.name}", unit="frame", disable=not progress,
               leave=False) as bar:
-        for colour, mm in source.images():
+        for colour, mm in source.map_images(lambda colour, mm: (colour, mm)):
             rgb[at:at + len(colour)], depth[at:at + len(colour)] = colour, mm
             at += len(colour)
             bar.update(len(colour))
