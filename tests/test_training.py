@@ -320,3 +320,33 @@ def test_the_docs_run_time_example_drives_a_trained_policy(trained):
     scope = {"folder": str(_folder(out, "pano_nav"))}
     exec(code.replace('"house1"', '"house2"'), scope)  # noqa: S102 - our own docs
     assert scope["action"].shape == (1, 4) and len(scope["policy"]._history) == 5
+
+
+def test_the_label_agreement_matches_each_held_out_frame_to_its_nearest_pose(trained, capsys):
+    import importlib.util
+
+    from pano_dataset.read.arrays import column, vectors
+
+    spec = importlib.util.spec_from_file_location(
+        "label_agreement", Path(__file__).parent.parent / "pipelines" / "label_agreement.py")
+    script = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(script)
+    root = trained[0] / "house2-trajectories"
+    got = script.nearest_agreement(root, seed=0, yaw_metres=0.5)
+    action = vectors(root, "action").argmax(1)
+    goal, episode = column(root, "goal.index"), column(root, "episode_index")
+    q, m, pose = got["query"], got["match"], got["pose"]
+    assert len(q) > 0 and (action[q] < 3).all() and (action[m] < 3).all()  # never stop
+    assert (goal[q] == goal[m]).all() and not np.isin(episode[m], episode[q]).any()
+    assert np.allclose(got["distance"], np.linalg.norm(pose[q] - pose[m], axis=1))
+    assert (got["agree"] == (action[q] == action[m])).all()
+    # brute force: no reference frame to the same goal is nearer than the match
+    reference = ~np.isin(episode, episode[q]) & (action < 3)
+    for row, d in zip(q[:20], got["distance"][:20], strict=True):
+        same = np.flatnonzero(reference & (goal == goal[row]))
+        assert d <= np.linalg.norm(pose[same] - pose[row], axis=1).min() + 1e-5
+    script.main([str(root)])
+    rows = [line for line in capsys.readouterr().out.splitlines() if line.startswith("| ")]
+    assert len(rows) == 1 + len(script.BINS)
+    shares = [float(r.split("|")[2]) for r in rows[1:]]
+    assert sum(shares) == pytest.approx(1.0, abs=0.01)
