@@ -53,6 +53,9 @@ def nearest_agreement(root: Path, seed: int, yaw_metres: float) -> dict:
             rows.append(q)
             matches.append(ref[i])
             distance.append(d)
+    if not rows:
+        raise SystemExit(f"{root}: no goal has trajectories both held out and kept (one "
+                         "trajectory per goal?): nothing to compare")
     rows, matches = np.concatenate(rows), np.concatenate(matches)
     return {"query": rows, "match": matches, "distance": np.concatenate(distance),
             "agree": action[rows] == action[matches], "pose": pose,
