@@ -28,7 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
-from pano_dataset.build.config import STARTS_PER_GOAL, BuildConfig, default_workers
+from pano_dataset.build.config import BuildConfig, default_workers
 from pano_dataset.build.executor import LocalExecutor
 from pano_dataset.build.jobs import open_raw_log
 from pano_dataset.build.kinds import get_kind, kinds_for
@@ -42,12 +42,14 @@ from pano_dataset.scenes import BUILTIN, load_scene
 from pano_dataset.sim.actions import ACTION_NAMES
 from pano_dataset.sim.pose import Pose2D
 
+TRAJECTORIES_PER_GOAL = 10  # the workload: ten starts share each goal's Dijkstra field
+
 
 def config_for(env: str, goals: int, resolution: int, workers: int = 1, out=None,
                kind: str = "trajectories", views: int = 200, pairs: int | None = None
                ) -> BuildConfig:
     return BuildConfig(env=env, scene_sha256=load_scene(env).sha256, kind=kind, goals=goals,
-                       episodes=goals * STARTS_PER_GOAL, views=views, pairs=pairs or goals,
+                       episodes=goals * TRAJECTORIES_PER_GOAL, views=views, pairs=pairs or goals,
                        resolution=resolution, workers=workers, out=out)
 
 
@@ -168,7 +170,7 @@ def main() -> None:
     args = parser.parse_args()
     import lerobot.datasets.lerobot_dataset  # noqa: F401  (imported before any timing)
 
-    print(f"{args.env}, {args.goals} goals x {STARTS_PER_GOAL} trajectories, "
+    print(f"{args.env}, {args.goals} goals x {TRAJECTORIES_PER_GOAL} trajectories, "
           f"{default_workers()} cores\n")
     if not args.skip_split:
         print("per-frame split, ms per frame (per worker: each worker's own time)\n")

@@ -135,7 +135,7 @@ def projection(goals: int, workers: int, assembly_per_frame: float, per_task: fl
     per-frame worker cost measured here."""
     with tempfile.TemporaryDirectory() as tmp:
         small = timed_build(config_for("house1", "paper", workers, Path(tmp), goals=goals,
-                                       episodes=goals * STARTS_PER_GOAL, views=1000,
+                                       episodes=goals * STARTS_PER_GOAL["paper"], views=1000,
                                        pairs=500))
     cost = small["worker_seconds"] / small["frames"]  # worker seconds per frame at 256²
     shard_s = small["worker_seconds"] / small["shards"]

@@ -287,3 +287,34 @@ def test_a_goal_plan_survives_its_file_exactly(tmp_path):
         assert a.poses == b.poses and a.actions == b.actions and a.end == b.end
         assert (a.geodesic, a.plan_length, a.retries) == (b.geodesic, b.plan_length, b.retries)
         assert a.goal == b.goal and np.array_equal(a.plan, b.plan)
+
+
+def test_the_default_preset_gives_each_trajectory_its_own_goal():
+    values = preset_values("default", "house1")
+    assert values["goals"] == values["episodes"] == 1400 and values["pairs"] == 60_000
+    paper = preset_values("paper", "house1")
+    assert paper["episodes"] == 7000 and paper["goals"] == 700
+
+
+def test_a_trajectories_shard_holds_about_ten_trajectories_of_whole_goals(tmp_path):
+    import pyarrow.parquet as pq
+
+    from pano_dataset.build.kinds.trajectories import goals_per_shard
+
+    def config(goals, episodes):
+        return BuildConfig(env="house2", scene_sha256="0" * 64, goals=goals, episodes=episodes)
+
+    assert goals_per_shard(config(8, 80)) == 1  # ten trajectories a goal: a goal a shard
+    assert goals_per_shard(config(20, 20)) == 10  # one a goal: ten goals a shard
+    assert goals_per_shard(config(4, 400)) == 1
+    assert main(["build", "--env", "house2", "--preset", "tiny", "--kind", "trajectories",
+                 "--goals", "20", "--episodes", "20", "--no-raw", "--workers", "1", "--out",
+                 str(tmp_path)]) == 0
+    root = tmp_path / "house2-trajectories"
+    files = sorted((root / "data").rglob("*.parquet"))
+    assert len(files) == 2
+    table = episodes(root)
+    assert sorted(table["goal_index"]) == list(range(20))  # every goal its own trajectory
+    goals = [set(np.ravel(pq.read_table(f, columns=["goal.index"])["goal.index"].to_pylist())
+                 .tolist()) for f in files]
+    assert goals == [set(range(10)), set(range(10, 20))]  # whole goals, in order

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 import scans
 
-from pano_dataset.build.config import BuildConfig
+from pano_dataset.build.config import BuildConfig, preset_values
 from pano_dataset.build.room import check_room, shortfalls
 from pano_dataset.cli import main
 from pano_dataset.errors import PanoError
@@ -23,6 +23,7 @@ from pano_dataset.sim.robot import RobotConfig
 from pano_dataset.sim.simulator import Simulator
 
 SMALL = RobotConfig(base_diameter=0.2, height=0.5, camera_height=0.4)
+DEFAULT = preset_values("default", "apartment")  # an imported env counts as house17
 AREAS = re.compile(r"open floor ([\d.]+) m² before the robot's footprint, ([\d.]+) m² after it "
                    r"\(where its centre fits\), ([\d.]+) m² in the largest connected region")
 
@@ -149,8 +150,10 @@ def test_a_default_build_of_a_narrow_apartment_is_refused_before_any_work(
     assert msg.startswith(f"pano-dataset: error: {apartment}: too narrow for a robot of 0.56 m")
     open_floor, fits, region = (float(a) for a in AREAS.search(msg).groups())
     assert 52 < open_floor < 58 and 1.0 <= region == fits < 1.5
-    assert re.search(r"trajectories: \d+ of 100 goals drawn have no start 1.0 m away", msg)
-    assert "goal_pairs: 100 of 100 goals drawn have too few easy negatives for 300 pairs" in msg
+    goals, pairs = DEFAULT["goals"], DEFAULT["pairs"] // DEFAULT["goals"]  # house17's counts
+    assert re.search(rf"trajectories: \d+ of {goals} goals drawn have no start 1.0 m away", msg)
+    assert (f"goal_pairs: {goals} of {goals} goals drawn have too few easy negatives for "
+            f"{pairs} pairs") in msg
     assert msg.endswith("try a finer map resolution, or --robot FILE with a smaller "
                         "base_diameter")
     assert not out.exists()
@@ -177,5 +180,6 @@ def test_show_prints_the_room_and_what_a_default_build_refuses(apartment, tmp_pa
     assert AREAS.fullmatch(room.removeprefix("room: "))
     verdict = next(ln for ln in lines if ln.startswith("a default build: "))
     assert verdict.startswith("a default build: refused, trajectories: ")
-    assert "goal_pairs: 100 of 100 goals drawn" in verdict  # the default preset's goals
+    goals = DEFAULT["goals"]
+    assert f"goal_pairs: {goals} of {goals} goals drawn" in verdict  # the default preset's
     assert (tmp_path / "a.png").is_file()

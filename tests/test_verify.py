@@ -37,7 +37,7 @@ def test_a_clean_build_and_its_copy_pass(tiny_build, copy, capsys):
 
 
 def _data(root):
-    return sorted((root / "data").rglob("*.parquet"))[1]
+    return sorted((root / "data").rglob("*.parquet"))[-1]  # the last (or only) data file
 
 
 def _log(root):

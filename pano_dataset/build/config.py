@@ -21,7 +21,12 @@ from ..sim.robot import RobotConfig
 from ..sim.simulator import check_resolution
 from .executor import EXECUTORS, RAY_INSTALL
 
-STARTS_PER_GOAL = 10  # presets: trajectories per goal (every goal's field serves its starts)
+STARTS_PER_GOAL = {"default": 1, "paper": 10}
+"""Presets: expert trajectories per goal, so goals = trajectories / this. ``default``: one, every
+trajectory to a goal of its own, like the paper's random start-goal pairs (the goal checker
+generalizes with the number of goals: 0.884 with 140 house1 goals, 0.966 with 1,400;
+docs/models.md). ``paper``: ten, unchanged (not measured here; its 7,000 goals at 256² would
+hold 18 GB of goal views in memory under ``lerobot-train``)."""
 REPO_PREFIX = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,95}$")  # a Hugging Face namespace
 
 
@@ -51,14 +56,15 @@ _TRAJECTORIES = {
 
 def _scaled(preset: str, env: str, views: int, pairs: int, resolution: int) -> Preset:
     episodes = _TRAJECTORIES[preset].get(env, _TRAJECTORIES[preset]["house17"])
-    return Preset(max(2, episodes // STARTS_PER_GOAL), episodes, views, pairs, resolution)
+    return Preset(max(2, episodes // STARTS_PER_GOAL[preset]), episodes, views, pairs, resolution)
 
 
 PRESETS = {
     # seconds: for tests and trying things out
     "tiny": lambda env: Preset(goals=4, episodes=8, views=200, pairs=16, resolution=32),
-    # minutes on a 2-core CPU-only machine: about a fifth of the paper's counts, at 64²
-    "default": lambda env: _scaled("default", env, views=24_000, pairs=30_000, resolution=64),
+    # minutes on a 2-core CPU-only machine, at 64²: a fifth of the paper's trajectories and
+    # views, two fifths of its pairs, a goal per trajectory
+    "default": lambda env: _scaled("default", env, views=24_000, pairs=60_000, resolution=64),
     # the paper's counts at 256²
     "paper": lambda env: _scaled("paper", env, views=120_000, pairs=150_000, resolution=256),
 }

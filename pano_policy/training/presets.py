@@ -33,7 +33,7 @@ PRESETS = {
     # seconds, on the tiny datasets (32²): for tests and trying things out
     "tiny": TrainPreset(5, Stage(2, 32), Stage(3, 32), Stage(3, 32)),
     # the default datasets (64²) on a 2-core CPU: docs/models.md gives the times
-    "default": TrainPreset(6, Stage(8, 64), Stage(25, 256), Stage(15, 256)),
+    "default": TrainPreset(6, Stage(8, 64), Stage(25, 256), Stage(30, 256)),
     # the paper's epochs (256², a GPU)
     "paper": TrainPreset(6, Stage(200, 64), Stage(200, 256), Stage(300, 256)),
 }

@@ -43,7 +43,7 @@ from .base import (
     rejection_text,
 )
 
-GOALS_PER_SHARD = 1  # a shard is one goal's trajectories (~10: ~1,200 frames at 64²)
+TRAJECTORIES_PER_SHARD = 10  # ~1,200 frames at 64²: a shard is one data file
 PROBE_GOALS = 8  # goals whose first trajectories the estimate plans (frames per trajectory)
 PROBE_STARTS = 6  # trajectories planned (not rendered) per probed goal
 PROBE_POSES = 3  # poses per probed trajectory whose views are rendered for bytes per frame
@@ -127,6 +127,13 @@ class GoalPlan:
                    float(a["seconds"]))
 
 
+def goals_per_shard(config: BuildConfig) -> int:
+    """Whole goals per shard, about ``TRAJECTORIES_PER_SHARD`` trajectories: one goal of ten
+    trajectories, or ten goals of one (the default preset's), so the data files stay ~1,200
+    frames whatever the goal count."""
+    return max(1, TRAJECTORIES_PER_SHARD * config.goals // config.episodes)
+
+
 def episodes_per_goal(config: BuildConfig) -> list[int]:
     """The trajectories of each goal: ``--episodes`` shared among the goals."""
     return share(config.episodes, config.goals)
@@ -180,11 +187,11 @@ class Trajectories(DatasetKind):
 
     def plan_shards(self, config: BuildConfig, ex, staging: Path, done: dict[int, dict],
                     window: int) -> Iterator[Shard]:
-        """A shard per goal. Its first frame index needs the frame counts of all earlier
-        goals, so goals are planned in order, ``window`` shards ahead of the one yielded (the
-        main process then holds a bounded number of plans whatever the counts)."""
+        """A shard per ``goals_per_shard`` goals. Its first frame index needs the frame counts
+        of all earlier goals, so goals are planned in order, ``window`` shards ahead of the one
+        yielded (the main process then holds a bounded number of plans whatever the counts)."""
         per_goal = episodes_per_goal(config)
-        ranges = chunks(config.goals, GOALS_PER_SHARD)
+        ranges = chunks(config.goals, goals_per_shard(config))
         planning: dict[int, list] = {}
         episode = index = 0
         for n, goals in enumerate(ranges):
