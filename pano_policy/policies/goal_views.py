@@ -17,9 +17,9 @@ and the goal checker also need the 8 views of the frame's goal, which live in an
 
 The goal images are read **lazily**, on the first batch that needs them, from the panoramas
 root (only its path is saved), decoded once and held in memory as uint8 RGB and uint16
-millimetres (5 bytes a pixel: 8 × 140 goals at 64² is 23 MB). They are added in the values the
-loader gives the dataset's own frames: RGB float32 (B, 8, 3, H, W) in [0, 1], depth float32
-(B, 8, 1, H, W) in ``depth_unit`` (the encoder's ``depth_unit``, which is
+millimetres (5 bytes a pixel: 8 × 1,400 goals at 64², the default, is 230 MB). They are added
+in the values the loader gives the dataset's own frames: RGB float32 (B, 8, 3, H, W) in
+[0, 1], depth float32 (B, 8, 1, H, W) in ``depth_unit`` (the encoder's ``depth_unit``, which is
 ``--dataset.depth_output_unit``: millimetres by default in lerobot 0.6.1), so ``frames.rgbd``
 scales both alike.
 
