@@ -66,6 +66,7 @@ def raw_encoder_rates(encoder, resolution: int, batches: int = 10) -> tuple[floa
 
     from pano_dataset.build.config import default_workers
     from pano_dataset.read.arrays import ROW_BATCH
+    from pano_policy.training.cache import one_torch_thread
 
     x = torch.rand(ROW_BATCH, 4, resolution, resolution)
 
@@ -78,16 +79,12 @@ def raw_encoder_rates(encoder, resolution: int, batches: int = 10) -> tuple[floa
     t0 = time.perf_counter()
     forwards(batches)
     single = batches * ROW_BATCH / (time.perf_counter() - t0)
-    cores, threads = default_workers(), torch.get_num_threads()
-    torch.set_num_threads(1)
-    try:
-        with ThreadPoolExecutor(cores) as pool:
-            list(pool.map(forwards, [1] * cores))
-            t0 = time.perf_counter()
-            list(pool.map(forwards, [batches] * cores))
-            streams = cores * batches * ROW_BATCH / (time.perf_counter() - t0)
-    finally:
-        torch.set_num_threads(threads)
+    cores = default_workers()
+    with one_torch_thread(), ThreadPoolExecutor(cores) as pool:
+        list(pool.map(forwards, [1] * cores))
+        t0 = time.perf_counter()
+        list(pool.map(forwards, [batches] * cores))
+        streams = cores * batches * ROW_BATCH / (time.perf_counter() - t0)
     return single, streams
 
 

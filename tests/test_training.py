@@ -118,7 +118,7 @@ def test_the_embedding_cache_holds_each_frames_embedding_in_index_order(trained,
     cached = cache.embeddings(source, encoder, "a" * 64, progress=False)
     assert torch.get_num_threads() == threads  # the encoding's one thread per stream undone
     with torch.no_grad():
-        want = torch.cat([encoder.embed(rgb, depth) for rgb, depth in source.images()])
+        want = torch.cat([encoder.embed(rgb, depth) for rgb, depth in arrays.images(source.root)])
     assert cached.shape == tuple(want.shape)
     np.testing.assert_allclose(cached.astype(np.float32), want.numpy(), rtol=1e-2, atol=1e-3)
 

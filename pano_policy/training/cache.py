@@ -12,6 +12,8 @@ from __future__ import annotations
 
 import json
 import shutil
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
@@ -25,6 +27,18 @@ from pano_policy.training.data import Source, built_once
 
 CACHE_FORMAT = 1
 DTYPE = np.float16  # half the disk and page cache of float32; the heads train in float32
+
+
+@contextmanager
+def one_torch_thread() -> Iterator[None]:
+    """Torch's intra-op threads set to one, and put back: how the cache encodes, a stream per
+    core (``data.Source.map_images``) with one thread each."""
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(threads)
 
 
 def cache_key(autoencoder_sha256: str, source: Source) -> str:
@@ -73,8 +87,6 @@ def _encode_into(source: Source, encoder: Encoder, autoencoder_sha256: str, fold
                                     (source.frames, encoder.config.embedding_dim))
     was_training = encoder.training
     encoder.eval()
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)  # a stream per core (data.Source.map_images), one thread each
 
     @torch.inference_mode()  # per thread: torch's grad mode is thread-local
     def encode(rgb: np.ndarray, depth: np.ndarray) -> np.ndarray:
@@ -82,14 +94,13 @@ def _encode_into(source: Source, encoder: Encoder, autoencoder_sha256: str, fold
 
     at = 0
     try:
-        with tqdm(total=source.frames, desc=f"embed {source.root.name}", unit="frame",
-                  disable=not progress, leave=False) as bar:
+        with one_torch_thread(), tqdm(total=source.frames, desc=f"embed {source.root.name}",
+                                      unit="frame", disable=not progress, leave=False) as bar:
             for values in source.map_images(encode):
                 out[at:at + len(values)] = values
                 at += len(values)
                 bar.update(len(values))
     finally:
-        torch.set_num_threads(threads)
         encoder.train(was_training)
     if at != source.frames:
         raise PanoError(f"{source.root}: {at} frames in the data files, the manifest says "

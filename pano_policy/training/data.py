@@ -82,10 +82,6 @@ class Source:
         """A vector column over every frame, (N, size), in index order."""
         return arrays.vectors(self.root, name)
 
-    def images(self) -> Iterator[tuple[np.ndarray, np.ndarray]]:
-        """The frames in index order, decoded a batch at a time (``arrays.images``)."""
-        return arrays.images(self.root)
-
     def map_images[T](self, fn: Callable[[np.ndarray, np.ndarray], T]) -> Iterator[T]:
         """``fn(rgb, depth)`` of each decoded batch, in index order, on every core
         (``arrays.map_images``)."""
