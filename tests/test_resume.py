@@ -14,6 +14,7 @@ from helpers import RESUMABLE_BUILD as ARGS
 from helpers import start_build, wait_mid_shard
 
 from pano_dataset.build.kinds import KINDS
+from pano_dataset.build.run import _interrupts
 from pano_dataset.build.staging import locked
 from pano_dataset.cli import main
 
@@ -96,3 +97,27 @@ def test_a_staging_folder_of_another_config_is_not_resumed(tmp_path, reference, 
     assert "resuming" not in capsys.readouterr().out
     assert content(tmp_path / "house2-trajectories") == content(
         reference / "house2-trajectories")
+
+
+class _InterruptedWhileCollected:
+    """An object whose ``__del__`` takes a Ctrl-C: Python cannot raise it from there."""
+
+    def __del__(self):
+        signal.raise_signal(signal.SIGINT)
+
+
+class _FailsWhileCollected:
+    def __del__(self):
+        raise ValueError("not an interrupt")
+
+
+def test_a_ctrl_c_python_cannot_raise_is_remembered_and_prints_no_traceback(monkeypatch):
+    seen = []
+    monkeypatch.setattr(sys, "unraisablehook", lambda info: seen.append(info.exc_type))
+    hook = sys.unraisablehook
+    with _interrupts() as interrupted:
+        _InterruptedWhileCollected()  # collected at once: the interrupt lands in __del__
+        assert interrupted.is_set()
+        _FailsWhileCollected()  # any other exception still reaches the hook before ours
+    assert seen == [ValueError]
+    assert sys.unraisablehook is hook  # put back

@@ -21,6 +21,7 @@ import math
 import os
 import signal
 import socket
+import sys
 import threading
 import time
 import uuid
@@ -249,7 +250,9 @@ def _interrupts():
     """Ctrl-C (SIGINT) during a build raises ``KeyboardInterrupt`` as usual and is also
     remembered (the yielded event): should a library's code swallow the exception (it can land
     anywhere, e.g. inside lerobot's metadata writing), the run loop raises it again at its
-    next step, so an interrupted build never goes on to finish."""
+    next step, so an interrupted build never goes on to finish. One that Python cannot raise
+    (landing in a weakref callback or a ``__del__``) would print an "Exception ignored"
+    traceback: it is remembered all the same, so it is kept off the user's screen."""
     interrupted = threading.Event()
     if threading.current_thread() is not threading.main_thread():
         yield interrupted
@@ -259,11 +262,19 @@ def _interrupts():
         interrupted.set()
         raise KeyboardInterrupt
 
+    previous_hook = sys.unraisablehook
+
+    def unraisable(info):
+        if info.exc_type is not KeyboardInterrupt or not interrupted.is_set():
+            previous_hook(info)
+
     previous = signal.signal(signal.SIGINT, handler)
+    sys.unraisablehook = unraisable
     try:
         yield interrupted
     finally:
         signal.signal(signal.SIGINT, previous)
+        sys.unraisablehook = previous_hook
 
 
 def _run(config: BuildConfig, plans: list[KindPlan], ex: Executor, log,
