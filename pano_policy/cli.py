@@ -27,7 +27,8 @@ def cmd_train(args: argparse.Namespace) -> int:
         split=args.split, epochs=args.epochs, batch_size=args.batch_size,
         learning_rate=args.lr, seed=args.seed, device=args.device,
         progress=not args.no_progress,
-        autoencoder=Path(args.autoencoder) if args.autoencoder else None)
+        autoencoder=Path(args.autoencoder) if args.autoencoder else None,
+        encoder_layers=args.encoder_layers, compression=args.compression)
     train(request)
     return 0
 
@@ -97,6 +98,12 @@ def build_parser() -> argparse.ArgumentParser:
                                                    "seen) or paper (random, as the paper)")
     t.add_argument("--autoencoder", help="the autoencoder folder to embed with (default: the "
                                          "one trained for --env under --out)")
+    t.add_argument("--encoder-layers", type=int,
+                   help="autoencoder: stride-2 layers (default: the preset's, the paper's 6; "
+                        "the resolution must divide by 2^N)")
+    t.add_argument("--compression", type=int,
+                   help="autoencoder: input numbers per latent number (default 64, the "
+                        "paper's)")
     t.add_argument("--epochs", type=int, help="override the preset's epochs")
     t.add_argument("--batch-size", type=int, help="override the preset's batch size")
     t.add_argument("--lr", type=float, help="override the learning rate (the paper's 1e-3)")

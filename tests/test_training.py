@@ -211,6 +211,14 @@ def test_bad_input_is_one_line_before_any_work(trained, tmp_path, capsys):
     one_line_error(capsys, [*base, "--model", "nav", "--preset", "huge"],
                    "unknown training preset 'huge'", "tiny")
     one_line_error(capsys, [*base, "--model", "nav", "--epochs", "0"], "--epochs")
+    one_line_error(capsys, [*base, "--model", "autoencoder", "--preset", "tiny",
+                            "--encoder-layers", "6"], "resolution 32 cannot take 6", "32²")
+    one_line_error(capsys, [*base, "--model", "autoencoder", "--preset", "tiny",
+                            "--compression", "3"], "compression 3 does not divide")
+    one_line_error(capsys, [*base, "--model", "autoencoder", "--encoder-layers", "0"],
+                   "--encoder-layers must be at least 1")
+    one_line_error(capsys, [*base, "--model", "nav", "--preset", "tiny", "--encoder-layers",
+                            "4"], "shape the autoencoder", "take its encoder")
     one_line_error(capsys, [*base, "--model", "nav", "--split", "random"], "unknown split")
     other = _other_resolution_autoencoder(tmp_path)
     one_line_error(capsys, [*base, "--model", "nav", "--preset", "tiny", "--autoencoder",
@@ -230,6 +238,19 @@ def _other_resolution_autoencoder(tmp_path: Path) -> Path:
                                                         device="cpu"))
     model.save_pretrained(folder)
     return folder
+
+
+def test_the_encoder_shape_is_chosen_on_the_command_line_and_travels_with_the_models(
+        trained, tmp_path):
+    data, _ = trained
+    out = tmp_path / "models"
+    assert _train(data, out, "--model", "autoencoder", "--encoder-layers", "4",
+                  "--compression", "16", "--epochs", "1") == 0
+    ae = json.loads((_folder(out, "pano_autoencoder") / "metrics.json").read_text())["test"]
+    assert ae["latent_shape"] == [64, 2, 2] and ae["embedding_dim"] == 256  # 4^5 / 16 channels
+    assert _train(data, out, "--model", "nav", "--epochs", "1") == 0
+    nav = json.loads((_folder(out, "pano_nav") / "config.json").read_text())
+    assert nav["encoder"]["num_layers"] == 4 and nav["encoder"]["compression"] == 16
 
 
 def test_the_paper_split_holds_out_random_training_goal_data(trained):

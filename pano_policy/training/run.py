@@ -77,6 +77,8 @@ class Request:
     device: str = "auto"
     progress: bool = True
     autoencoder: Path | None = None
+    encoder_layers: int | None = None
+    compression: int | None = None
     command: str = field(default_factory=lambda: shlex.join(["pano-policy", *sys.argv[1:]]))
 
     def check(self) -> None:
@@ -84,7 +86,7 @@ class Request:
         preset(self.preset)
         if self.split not in SPLITS:
             raise PanoError(f"unknown split {self.split!r}; choose one of {', '.join(SPLITS)}")
-        for name in ("epochs", "batch_size"):
+        for name in ("epochs", "batch_size", "encoder_layers", "compression"):
             value = getattr(self, name)
             if value is not None and value < 1:
                 raise PanoError(f"--{name.replace('_', '-')} must be at least 1, got {value}")
@@ -256,7 +258,9 @@ class AutoencoderTask(Task):
 
     def __init__(self, request: Request):
         super().__init__(request)
-        self.encoder = encoder_config(self.resolution, preset(request.preset).encoder_layers)
+        self.encoder = encoder_config(
+            self.resolution, request.encoder_layers or preset(request.preset).encoder_layers,
+            request.compression)
 
     def config_dict(self) -> dict:
         return {"encoder": asdict(self.encoder)}
@@ -327,10 +331,13 @@ class AutoencoderTask(Task):
                                  self.encoder.latent_side]}
 
 
-def encoder_config(resolution: int, layers: int) -> EncoderConfig:
-    """The encoder for the datasets' resolution; a clear error where the layers cannot fit."""
+def encoder_config(resolution: int, layers: int, compression: int | None = None
+                   ) -> EncoderConfig:
+    """The encoder for the datasets' resolution (the paper's 64× compression unless given);
+    a clear error where the shape cannot fit."""
+    shape = {"num_layers": layers} | ({"compression": compression} if compression else {})
     try:
-        return EncoderConfig(resolution=resolution, num_layers=layers)
+        return EncoderConfig(resolution=resolution, **shape)
     except ValueError as exc:
         raise PanoError(f"{exc} (the datasets are {resolution}²)") from exc
 
@@ -551,6 +558,9 @@ def train(request: Request) -> list[Path]:
     order = ORDER if request.model == "all" else [request.model]
     if request.variant is not None and "nav" not in order:
         raise PanoError("--variant applies to --model nav (or all)")
+    if (request.encoder_layers or request.compression) and "autoencoder" not in order:
+        raise PanoError("--encoder-layers and --compression shape the autoencoder (--model "
+                        "autoencoder or all); the policy and goal checker take its encoder")
     if request.model != "all":
         return [TASKS[request.model](request).run()]
     done: list[Path] = []
