@@ -52,8 +52,9 @@ def start_build(out: Path, *extra: str) -> subprocess.Popen:
                             stderr=subprocess.PIPE, text=True, env={**os.environ})
 
 
-def wait_mid_shard(proc: subprocess.Popen, staging: Path, seconds: float = 24) -> None:
-    """Until at least one trajectories shard is finished and another is being written."""
+def wait_mid_shard(proc: subprocess.Popen, staging: Path, seconds: float = 180) -> None:
+    """Until at least one trajectories shard is finished and another is being written (it
+    returns as soon as that holds: the bound is for a machine other work slows down)."""
     deadline = time.monotonic() + seconds
     while time.monotonic() < deadline:
         finished = list((staging / "pano" / "shards").glob("*.json"))
