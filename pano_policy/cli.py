@@ -136,8 +136,9 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--data", help="folder holding the <env>-<kind> dataset roots (default: "
                                   "$HF_LEROBOT_HOME/pano)")
     e.add_argument("--episodes", type=int, default=400, help="start-goal pairs (default 400)")
-    e.add_argument("--goals", default="fresh", help="fresh (new goal locations, the default) "
-                                                    "or test (the goal set's test goals)")
+    e.add_argument("--goals", default="fresh", help="fresh (new goal locations, the default), "
+                                                    "test (the goal set's test goals) or train "
+                                                    "(its training goals)")
     e.add_argument("--episode-file", help="a pano episode file (json.gz) to use instead")
     e.add_argument("--max-steps", type=int, help="step limit per episode (default: 500 in the "
                                                  "houses, 2000 in the areas)")

@@ -124,9 +124,10 @@ def test_episodes_have_drivable_starts_fresh_goals_and_round_trip(world, tmp_pat
                           "goals", "info"}
     assert set(first["goals"][0]) == {"position", "radius"}
     assert first["info"]["geodesic_distance"] == episodes.episodes[0].geodesic
-    test = _episode_set(world, 3, "test")
-    test_goals = {g.index for g in world.goal_set.test}
-    assert all(e.goal_index in test_goals for e in test.episodes)
+    for split in ("test", "train"):
+        chosen = _episode_set(world, 3, split)
+        indices = {g.index for g in world.goal_set.split(split)}
+        assert indices and all(e.goal_index in indices for e in chosen.episodes)
 
 
 def test_a_foreign_or_future_episode_file_is_refused(world, tmp_path):

@@ -13,6 +13,8 @@ near itself never makes the robot skip or rewind a stretch of it.
 from __future__ import annotations
 
 import math
+from collections.abc import Iterator
+from itertools import islice
 
 import numpy as np
 
@@ -35,36 +37,44 @@ def _nearest(waypoints: np.ndarray, pose: Pose2D, lo: int) -> int:
     return lo + int(np.argmin(d))
 
 
-def discretize(start: Pose2D, waypoints: np.ndarray, robot: RobotConfig | None = None,
-               max_steps: int | None = None) -> list[Action]:
-    """The action sequence that follows ``waypoints`` from ``start``; it ends with STOP within
-    one forward step of the last waypoint. Collisions are not checked here (the simulator
-    executes the actions and checks them)."""
+def follow(start: Pose2D, waypoints: np.ndarray, robot: RobotConfig | None = None
+           ) -> Iterator[Action]:
+    """The actions that follow ``waypoints`` from ``start``, one at a time, ending with STOP
+    within one forward step of the last waypoint (endless where the rule never gets there).
+    Collisions are not checked here (the simulator executes the actions and checks them)."""
     robot = robot or RobotConfig()
     last = len(waypoints) - 1
-    if max_steps is None:
-        length = float(np.linalg.norm(np.diff(waypoints, axis=0), axis=1).sum())
-        max_steps = 200 + int(4 * length / robot.forward_step)
     pose = start
     i = _nearest(waypoints, pose, 0)
-    actions: list[Action] = []
-    while len(actions) < max_steps:
+    while True:
         t = min(i + LOOKAHEAD, last)
         tx, ty = waypoints[t]
         error = wrap_angle(math.atan2(ty - pose.y, tx - pose.x) - pose.yaw)
         dist = math.hypot(tx - pose.x, ty - pose.y)
         if dist <= robot.forward_step:
             if t == last:
-                actions.append(Action.STOP)
-                return actions
+                yield Action.STOP
+                return
             i = t
             continue
         if abs(error) > TURN_THRESHOLD:
-            action = Action.LEFT if error > 0 else Action.RIGHT
+            yield Action.LEFT if error > 0 else Action.RIGHT
             pose = pose.turned(robot.turn_step if error > 0 else -robot.turn_step)
         else:
-            action = Action.FORWARD
+            yield Action.FORWARD
             pose = pose.forward(robot.forward_step)
             i = _nearest(waypoints, pose, i)
-        actions.append(action)
-    raise DiscretizeError(f"no stop within {max_steps} actions")
+
+
+def discretize(start: Pose2D, waypoints: np.ndarray, robot: RobotConfig | None = None,
+               max_steps: int | None = None) -> list[Action]:
+    """The whole action sequence of ``follow``; ``DiscretizeError`` where it has not stopped
+    within ``max_steps`` (default: 200 + 4 steps per forward step of the path's length)."""
+    robot = robot or RobotConfig()
+    if max_steps is None:
+        length = float(np.linalg.norm(np.diff(waypoints, axis=0), axis=1).sum())
+        max_steps = 200 + int(4 * length / robot.forward_step)
+    actions = list(islice(follow(start, waypoints, robot), max_steps + 1))
+    if len(actions) > max_steps:
+        raise DiscretizeError(f"no stop within {max_steps} actions")
+    return actions

@@ -13,7 +13,7 @@ from ..sim.actions import Action
 from ..sim.navmap import NavMap
 from ..sim.pose import Pose2D
 from ..sim.simulator import Simulator
-from .discretizer import DiscretizeError, discretize
+from .discretizer import DiscretizeError, discretize, follow
 from .goals import Goal
 from .planner import PLANNER, GoalPlanner, PlannerParams
 
@@ -112,6 +112,28 @@ def expert_trajectories(sim: Simulator, navmap: NavMap, goal: Goal, count: int,
         else:
             raise ExpertError(f"goal {goal.index}: no valid trajectory in {MAX_CANDIDATES} "
                               "candidate starts")
+    return out
+
+
+NO_LABEL = -1
+"""``expert_actions`` where the goal cannot be reached, or the pose is off the free space."""
+
+
+def expert_actions(navmap: NavMap, robot, goal: tuple[float, float], poses: list[Pose2D],
+                   params: PlannerParams = PLANNER) -> np.ndarray:
+    """The expert's action at each of ``poses`` toward ``goal`` (int64, ``NO_LABEL`` where it
+    has none): the first action of the plan from that pose, discretized by the rule that made
+    the trajectories. DAgger labels the states a policy reaches with it; one planner (two
+    Dijkstra fields) serves every pose."""
+    planner = GoalPlanner(navmap, goal, params)
+    out = np.full(len(poses), NO_LABEL, np.int64)
+    for k, pose in enumerate(poses):
+        try:
+            (plan,) = planner.plan([(pose.x, pose.y)])
+        except ValueError:  # not in the free space (a pose grazing the eroded map's edge)
+            continue
+        if plan is not None:
+            out[k] = int(next(follow(pose, plan.waypoints, robot)))
     return out
 
 

@@ -41,8 +41,9 @@ from pano_dataset.sim.simulator import Simulator
 VERSION = 1
 """Version of pano's episode files; a file of another version is refused."""
 FORMAT = "pano-imagenav-episodes"
-GOAL_MODES = ("fresh", "test")
-"""``fresh``: new goal locations, none in the goal set; ``test``: the goal set's test goals."""
+GOAL_MODES = ("fresh", "test", "train")
+"""``fresh``: new goal locations, none in the goal set; ``test``: the goal set's test goals;
+``train``: its training goals (the goals the models learned; DAgger's rollouts drive to them)."""
 SUCCESS_RADIUS = 0.5  # metres: the paper's success tolerance (Habitat's goal radius)
 STEP_LIMITS = (500, 2000)  # actions: small environments (the houses), large ones (the areas)
 LARGE_AREA = 300.0  # m² of free space above which an environment gets the larger step limit
@@ -68,7 +69,7 @@ class Episode:
     nearest_train_goal: float
     """Metres (straight line) from the goal to the nearest training goal."""
     goal_index: int | None = None
-    """The goal set's index for a test goal; None for a fresh goal."""
+    """The goal set's index for a test or training goal; None for a fresh goal."""
 
     def to_habitat(self, scene_id: str) -> dict:
         position, rotation = habitat_pose(self.start)
@@ -123,7 +124,7 @@ class EpisodeSet:
     resolution: int
     robot: RobotConfig
     goals: str
-    """``fresh`` or ``test`` (``GOAL_MODES``)."""
+    """``fresh``, ``test`` or ``train`` (``GOAL_MODES``)."""
     seed: int
     episodes: tuple[Episode, ...]
     planner: PlannerParams = PLANNER
@@ -209,37 +210,38 @@ class GoalSet:
         """True when ``pose`` is (within a cell of) a goal of the set, train or test."""
         return any(g.pose.distance_to(pose) < SAME_PLACE for g in self.goals)
 
-    @property
-    def test(self) -> list[Goal]:
-        return [g for g in self.goals if g.split == "test"]
+    def split(self, name: str) -> list[Goal]:
+        """The goals of one split (``train`` or ``test``)."""
+        return [g for g in self.goals if g.split == name]
 
 
 def make_episodes(sim: Simulator, navmap: NavMap, goal_set: GoalSet, count: int, goals: str,
                   seed: int, step_limit: int | None = None,
                   progress: Callable[[int], None] | None = None) -> list[Episode]:
-    """``count`` episodes: each a goal (fresh, or a test goal of the set) and a start at least
-    1 m away from which the expert's plan, discretized and executed, reaches the goal without
-    a collision (the trajectories' own rule), so a valid path exists. Every choice draws from
-    ``seed``: the goals from one stream, each episode's start from its own."""
+    """``count`` episodes: each a goal (fresh, or a test or training goal of the set) and a
+    start at least 1 m away from which the expert's plan, discretized and executed, reaches
+    the goal without a collision (the trajectories' own rule), so a valid path exists. Every
+    choice draws from ``seed``: the goals from one stream, each episode's start from its
+    own."""
     if goals not in GOAL_MODES:
         raise PanoError(f"unknown goal mode {goals!r}; choose one of {', '.join(GOAL_MODES)}")
     limit = step_limit or default_step_limit(navmap)
     goal_rng = np.random.default_rng([seed, STREAM_GOALS])
-    test = goal_set.test
-    if goals == "test" and not test:
-        raise PanoError("the goal set has no test goals")
+    chosen = [] if goals == "fresh" else goal_set.split(goals)
+    if goals != "fresh" and not chosen:
+        raise PanoError(f"the goal set has no {goals} goals")
     out: list[Episode] = []
     for k in range(count):
         start_rng = np.random.default_rng([seed, STREAM_STARTS, k])
         for _ in range(MAX_GOAL_DRAWS):
-            goal = _draw_goal(navmap, goal_set, goals, goal_rng, test)
+            goal = _draw_goal(navmap, goal_set, goal_rng, chosen)
             try:
                 (traj,) = expert_trajectories(sim, navmap, goal, 1, start_rng, Counter())
             except ExpertError:
                 continue  # no drivable start for this goal: draw another
             out.append(Episode(k, traj.start, goal.pose, limit, traj.geodesic, traj.plan_length,
                                goal_set.nearest_train(goal.pose),
-                               goal.index if goals == "test" else None))
+                               None if goals == "fresh" else goal.index))
             break
         else:
             raise PanoError(f"episode {k}: no goal with a drivable start in {MAX_GOAL_DRAWS} "
@@ -249,10 +251,11 @@ def make_episodes(sim: Simulator, navmap: NavMap, goal_set: GoalSet, count: int,
     return out
 
 
-def _draw_goal(navmap: NavMap, goal_set: GoalSet, goals: str, rng: np.random.Generator,
-               test: list[Goal]) -> Goal:
-    if goals == "test":
-        return test[int(rng.integers(len(test)))]
+def _draw_goal(navmap: NavMap, goal_set: GoalSet, rng: np.random.Generator,
+               chosen: list[Goal]) -> Goal:
+    """One of ``chosen`` (the set's goals of a split), or where it is empty a fresh goal."""
+    if chosen:
+        return chosen[int(rng.integers(len(chosen)))]
     while True:
         (pose,) = navmap.sample_poses(rng, 1)
         if not goal_set.taken(pose):
