@@ -28,11 +28,16 @@ from pano_dataset.sim.actions import ACTION_NAMES
 from pano_policy.policies.encoder import EncoderConfig
 from pano_policy.policies.frames import EMBEDDINGS
 from pano_policy.policies.loading import load_model, model_sha256
-from pano_policy.training import cache, figures, metrics
+from pano_policy.training import cache, dagger, figures, metrics
 from pano_policy.training.data import decoded, find_sources
 from pano_policy.training.loop import Schedule, Trainer, accelerator_for, batches
 from pano_policy.training.presets import preset
-from pano_policy.training.samples import SPLITS, pair_examples, policy_examples
+from pano_policy.training.samples import (
+    SPLITS,
+    goal_view_rows,
+    pair_examples,
+    policy_examples,
+)
 
 TRAINING = "training.json"
 METRICS = "metrics.json"
@@ -79,6 +84,9 @@ class Request:
     autoencoder: Path | None = None
     encoder_layers: int | None = None
     compression: int | None = None
+    dagger: tuple[Path, ...] = ()
+    """Visits folders (``training.dagger``) whose labelled states join the policy's training
+    split; ``pipelines/dagger.py`` makes them."""
     command: str = field(default_factory=lambda: shlex.join(["pano-policy", *sys.argv[1:]]))
 
     def check(self) -> None:
@@ -443,6 +451,25 @@ class NavTask(EmbeddingTask):
         self.examples = policy_examples(self.sources["trajectories"], self.sources["panoramas"],
                                         self.config.offsets, self.config.goal_views,
                                         self.config.predict_done, request.split, request.seed)
+        self.visits = [dagger.load(folder, self.autoencoder_sha256) for folder in request.dagger]
+        goal_rows = goal_view_rows(self.sources["panoramas"])
+        first = self.sources["trajectories"].frames
+        for visits in self.visits:
+            self.examples = self.examples.with_training(visits.examples(
+                goal_rows, self.config.offsets, self.config.goal_views, self.config.predict_done,
+                first))
+            first += len(visits.labels)
+
+    def record(self) -> dict:
+        extra = {"dagger": [v.meta for v in self.visits]} if self.visits else {}
+        return {**super().record(), **extra}
+
+    def embeddings(self, kind: str) -> np.ndarray:
+        """The trajectories' embeddings, with every DAgger round's visits joined after them."""
+        table = super().embeddings(kind)
+        if kind != "trajectories" or not self.visits:
+            return table
+        return np.concatenate([table, *(v.embeddings for v in self.visits)])
 
     def name(self) -> str:
         return model_name(self.request.env, self.type_name, self.variant, self.request.split)

@@ -49,6 +49,18 @@ class Examples:
     test: np.ndarray
     """Example indices of the test split (where the best epoch is chosen and metrics told)."""
 
+    def with_training(self, extra: Examples) -> Examples:
+        """These examples and every one of ``extra`` added to the training split (``extra``'s
+        frame rows already point past this set's frames, in one joined table)."""
+        n = len(self.labels)
+        if extra.views != self.views or extra.frames.shape[1] != self.frames.shape[1]:
+            raise ValueError("examples of another history or goal-view count")
+        join = np.concatenate
+        return Examples(join([self.frames, extra.frames]), join([self.goals, extra.goals]),
+                        self.views, join([self.labels, extra.labels]),
+                        join([self.kinds, extra.kinds]),
+                        join([self.train, n + np.arange(len(extra.labels))]), self.test)
+
     def gather(self, which: np.ndarray, frame_emb: torch.Tensor, goal_emb: torch.Tensor,
                roll: np.ndarray | None = None) -> torch.Tensor:
         """(len(which), F + views, D) float32 embeddings of the chosen examples. With ``roll``
@@ -96,6 +108,15 @@ def _split(episode: np.ndarray, n_train_episodes: int, split: str, test_fraction
     return np.flatnonzero(in_train_goals & ~test), np.flatnonzero(test)
 
 
+def history_rows(episode: np.ndarray, offsets: list[int]) -> np.ndarray:
+    """(N, F) rows of each frame's history (frame ``k`` + each offset, oldest first), for frames
+    stored episode after episode; before an episode's first frame the first frame repeats."""
+    index = np.arange(len(episode))
+    starts = np.flatnonzero(np.r_[True, episode[1:] != episode[:-1]])
+    first = starts[np.searchsorted(starts, index, side="right") - 1]
+    return np.maximum(index[:, None] + np.asarray(offsets)[None], first[:, None])
+
+
 def policy_examples(trajectories: Source, panoramas: Source, offsets: list[int],
                     goal_views: int, with_stop: bool, split: str, seed: int) -> Examples:
     """Every trajectory frame (its ``stop`` frames only ``with_stop``) as a policy example."""
@@ -103,9 +124,7 @@ def policy_examples(trajectories: Source, panoramas: Source, offsets: list[int],
     index = trajectories.column("index").astype(np.int64)
     if not np.array_equal(index, np.arange(len(index))):
         raise PanoError(f"{trajectories.root}: the frames' index is not 0..N-1 in file order")
-    starts = np.flatnonzero(np.r_[True, episode[1:] != episode[:-1]])
-    first = starts[np.searchsorted(starts, index, side="right") - 1]
-    history = np.maximum(index[:, None] + np.asarray(offsets)[None], first[:, None])
+    history = history_rows(episode, offsets)
     labels = trajectories.vectors(ACTION).argmax(1).astype(np.int64)
     goal = trajectories.column(GOAL_INDEX).astype(np.int64)
     goals = goal_view_rows(panoramas)[goal]

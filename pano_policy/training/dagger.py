@@ -1,0 +1,171 @@
+"""DAgger (Ross, Gordon and Bagnell, 2011): the states the policy itself reaches, labelled by
+the expert, added to the policy's training data.
+
+Trained on expert trajectories alone, the policy never sees a state off the expert's path:
+once it drifts toward a wall it has nothing to go on, and a collision ends an episode. A round
+drives the current policy (the navigator's LOC variant, so that the goal checker plays no
+part) from fresh starts to the goal set's training goals (``pano-policy eval --goals train``),
+labels every pose where the policy chose the action with the expert's action from there
+(``expert_actions``: plan, discretize, first action), renders and embeds those frames with the
+policy's autoencoder, and the next policy trains on the trajectories plus every round's
+visits (``NavTask`` with ``Request.dagger``). ``pipelines/dagger.py`` runs the rounds.
+
+A visits folder holds ``visits.npz`` (pose, rollout, goal index and label per visit, rollout
+after rollout), ``embeddings.npy`` (float16, (visits, D)) and ``meta.json``, written last
+(to a ``.partial`` folder renamed when complete): a folder with ``meta.json`` is whole.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from pano_dataset.errors import PanoError
+from pano_dataset.expert.trajectories import NO_LABEL, expert_actions
+from pano_dataset.hashing import file_sha256
+from pano_dataset.sim.actions import ACTION_NAMES
+from pano_dataset.sim.pose import Pose2D
+from pano_policy.evaluation.episodes import EpisodeSet
+from pano_policy.evaluation.harness import PHASE_CODES, RECORDS, read_records
+from pano_policy.training.cache import DTYPE
+from pano_policy.training.samples import STOP, Examples, history_rows
+
+VISITS, EMBEDDINGS, META = "visits.npz", "embeddings.npy", "meta.json"
+RENDER_BATCH = 256  # frames rendered, then encoded, at a time
+POLICY = PHASE_CODES["policy"]
+
+
+@dataclass(frozen=True)
+class Visits:
+    """The poses a policy stood at when it chose an action, with the expert's label there."""
+
+    poses: np.ndarray
+    """(N, 3) float32 (x, y, yaw) in the map frame."""
+    rollout: np.ndarray
+    """(N,) int64: the rollout (episode) of each visit; a history never crosses one."""
+    goal_index: np.ndarray
+    """(N,) int64: the goal set's index of the rollout's goal."""
+    labels: np.ndarray
+    """(N,) int64: the expert's action (``ACTION_NAMES``), ``NO_LABEL`` where it has none."""
+    embeddings: np.ndarray
+    """(N, D) float16: each visit's frame embedded by the autoencoder."""
+    meta: dict
+    """What made them: the rollouts' run, the autoencoder's hash, the counts."""
+
+    def examples(self, goal_rows: np.ndarray, offsets: list[int], goal_views: int,
+                 with_stop: bool, first_row: int) -> Examples:
+        """The labelled visits as policy examples (all training), their frames' rows counted
+        from ``first_row`` of a table that joins these embeddings after others."""
+        history = history_rows(self.rollout, offsets) + first_row
+        keep = self.labels != NO_LABEL
+        if not with_stop:
+            keep &= self.labels != STOP
+        n = int(keep.sum())
+        return Examples(history[keep], goal_rows[self.goal_index[keep]], goal_views,
+                        self.labels[keep], self.rollout[keep], np.arange(n),
+                        np.zeros(0, np.int64))
+
+
+def label_visits(world, episodes: EpisodeSet, records: dict) -> dict[str, np.ndarray]:
+    """Every policy action's pose in the finished rollouts (``Record``s of the run over
+    ``episodes``), with the expert's action from there toward the rollout's goal."""
+    poses, rollout, goal, labels = [], [], [], []
+    for k in sorted(records):
+        record, episode = records[k], episodes.episodes[k]
+        if episode.goal_index is None:
+            raise PanoError("DAgger rollouts drive to the goal set's goals (--goals train); "
+                            f"episode {k} has a fresh goal")
+        at = [Pose2D(*p) for p, code in zip(record.poses[:-1], record.phases, strict=True)
+              if code == POLICY]
+        if not at:
+            continue
+        poses.append(np.array([(p.x, p.y, p.yaw) for p in at], np.float32))
+        labels.append(expert_actions(world.navmap, world.sim.robot,
+                                     (episode.goal.x, episode.goal.y), at, world.planner))
+        rollout.append(np.full(len(at), k, np.int64))
+        goal.append(np.full(len(at), episode.goal_index, np.int64))
+    if not poses:
+        raise PanoError("the rollouts hold no policy action to label")
+    join = np.concatenate
+    return {"poses": join(poses), "rollout": join(rollout), "goal_index": join(goal),
+            "labels": join(labels)}
+
+
+def embed_poses(world, encoder, poses: np.ndarray, progress: bool = True) -> np.ndarray:
+    """(N, D) float16 embeddings of the frames rendered at ``poses``."""
+    from tqdm import tqdm
+
+    out = np.empty((len(poses), encoder.config.embedding_dim), DTYPE)
+    was_training = encoder.training
+    encoder.eval()
+    try:
+        with torch.inference_mode(), tqdm(total=len(poses), desc="render + embed visits",
+                                          unit="frame", disable=not progress,
+                                          leave=False) as bar:
+            for at in range(0, len(poses), RENDER_BATCH):
+                frames = [world.sim.render(Pose2D(*map(float, p)))
+                          for p in poses[at:at + RENDER_BATCH]]
+                rgb = np.stack([f.rgb for f in frames])
+                depth = np.stack([f.depth for f in frames])
+                out[at:at + len(frames)] = encoder.embed(rgb, depth).numpy().astype(DTYPE)
+                bar.update(len(frames))
+    finally:
+        encoder.train(was_training)
+    return out
+
+
+def collect(folder: Path, rollouts: Path, episode_file: Path, world, autoencoder,
+            autoencoder_sha256: str, progress: bool = True) -> Visits:
+    """The visits of the finished rollout run in ``rollouts`` (over ``episode_file``), written
+    to ``folder`` once; a folder already whole is read instead."""
+    if (folder / META).is_file():
+        return load(folder, autoencoder_sha256)
+    records = read_records(rollouts / RECORDS)
+    episodes = EpisodeSet.load(episode_file)
+    if len(records) != len(episodes.episodes):
+        raise PanoError(f"{rollouts}: {len(records)} of {len(episodes.episodes)} rollouts "
+                        "finished; run the rollouts to the end first")
+    world.check_episodes(episodes)
+    arrays = label_visits(world, episodes, records)
+    embeddings = embed_poses(world, autoencoder.encoder, arrays["poses"], progress)
+    tmp = folder.with_name(folder.name + ".partial")
+    shutil.rmtree(tmp, ignore_errors=True)
+    tmp.mkdir(parents=True)
+    np.savez(tmp / VISITS, **arrays)
+    np.save(tmp / EMBEDDINGS, embeddings)
+    labels = arrays["labels"]
+    meta = {"visits": int(len(labels)), "rollouts": len(records),
+            "labels": {name: int((labels == k).sum()) for k, name in enumerate(ACTION_NAMES)}
+            | {"none": int((labels == NO_LABEL).sum())},
+            "episodes_sha256": file_sha256(episode_file),
+            "records_sha256": file_sha256(rollouts / RECORDS),
+            "visits_sha256": file_sha256(tmp / VISITS),
+            "autoencoder_sha256": autoencoder_sha256}
+    (tmp / META).write_text(json.dumps(meta, indent=1))
+    shutil.rmtree(folder, ignore_errors=True)
+    tmp.replace(folder)
+    return load(folder, autoencoder_sha256)
+
+
+def load(folder: Path, autoencoder_sha256: str) -> Visits:
+    """A whole visits folder, its embeddings by the autoencoder ``autoencoder_sha256``."""
+    try:
+        meta = json.loads((folder / META).read_text())
+        with np.load(folder / VISITS) as data:
+            arrays = {k: data[k] for k in ("poses", "rollout", "goal_index", "labels")}
+        embeddings = np.load(folder / EMBEDDINGS, mmap_mode="r")
+    except (OSError, ValueError, KeyError) as exc:
+        raise PanoError(f"{folder}: not a whole visits folder ({exc})") from None
+    if meta.get("autoencoder_sha256") != autoencoder_sha256:
+        raise PanoError(f"{folder}: visits embedded by another autoencoder "
+                        f"({str(meta.get('autoencoder_sha256'))[:12]}, this policy's "
+                        f"{autoencoder_sha256[:12]}); collect them again")
+    if len(embeddings) != len(arrays["labels"]):
+        raise PanoError(f"{folder}: {len(embeddings)} embeddings for "
+                        f"{len(arrays['labels'])} visits")
+    return Visits(**arrays, embeddings=embeddings, meta=meta)

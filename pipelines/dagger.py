@@ -1,0 +1,161 @@
+"""DAgger rounds for the navigation policy: drive it, let the expert label where it went,
+train it again on the trajectories plus those states, and evaluate each round beside the
+policy it started from (``pano_policy/training/dagger.py`` says why).
+
+    python pipelines/dagger.py --env house1 [--rounds 1] [--rollouts 1400] [--episodes 400]
+
+Needs the environment's datasets and its three trained models under ``--models``
+(``pano-policy train --model all --env ENV``; the goal checker is trained where it is missing).
+A round ``r`` (under ``<out>/round-<r>/``):
+
+1. ``rollouts/``: ``pano-policy eval --goals train --variant loc`` with the previous round's
+   policy (round 1: the models under ``--models``), ``--rollouts`` episodes of seed ``r``.
+2. ``visits/``: each pose where the policy chose an action, labelled by the expert, its frame
+   rendered and embedded by the autoencoder.
+3. ``models/pano/<env>-pano_nav``: the policy trained on the trajectories and the visits of
+   rounds 1..r, beside links to the autoencoder and goal checker it started with.
+4. ``eval/``: that policy, LOC and no-LOC, on the test episodes every round shares (round 0's,
+   evaluated under ``--evals``).
+
+Every step finds its output when it is there, so a stopped run started again goes on from
+where it was. Longer than a shell allows? ``nohup python pipelines/dagger.py --env house1 >
+dagger.log 2>&1 &`` and ``tail -f dagger.log``. The report goes to ``<out>/dagger.md`` with
+``dagger.json``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shlex
+import sys
+from pathlib import Path
+
+from pano_dataset.build.config import lerobot_home
+from pano_policy.cli import main as policy_main
+from pano_policy.evaluation.harness import WorldArgs
+from pano_policy.evaluation.report import markdown_table, write_text
+from pano_policy.evaluation.run import EvalRequest, eval_home
+from pano_policy.training import dagger
+from pano_policy.training.run import METRICS, Request, load_autoencoder, models_home, train
+
+VARIANTS = ("loc", "no-loc")
+PREFIX = "pano"  # the datasets' repo-id prefix, which names the model folders
+
+
+def model_folder(models: Path, env: str, type_name: str) -> Path:
+    return models / PREFIX / f"{env}-{type_name}"
+
+
+def policy(argv: list[str], log: list[str]) -> None:
+    """Run a ``pano-policy`` command (resumable: up to date when its output is there)."""
+    line = f"pano-policy {shlex.join(argv)}"
+    print(f"== {line}", file=sys.stderr, flush=True)
+    if policy_main(argv) != 0:
+        sys.exit(f"dagger: `{line}` failed")
+    log.append(line)
+
+
+def run_folder(evals: Path, env: str, variant: str) -> Path:
+    return evals / env / f"navigator-{variant}"
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--env", required=True)
+    p.add_argument("--rounds", type=int, default=1, help="DAgger rounds (default 1)")
+    p.add_argument("--rollouts", type=int, default=1400,
+                   help="policy rollouts per round (default 1,400: the default datasets' "
+                        "trajectory count)")
+    p.add_argument("--episodes", type=int, default=400, help="test episodes (default 400)")
+    p.add_argument("--preset", default="default", help="tiny, default or paper")
+    p.add_argument("--workers", type=int, help="evaluation workers (default: every core)")
+    p.add_argument("--max-steps", type=int, help="step limit per episode (rollouts and tests)")
+    p.add_argument("--data", type=Path, default=lerobot_home() / "pano")
+    p.add_argument("--models", type=Path, default=models_home(),
+                   help="the models round 1 starts from")
+    p.add_argument("--evals", type=Path, default=eval_home(),
+                   help="where the starting models' evaluation is (or goes)")
+    p.add_argument("--out", type=Path, default=Path("dagger"), help="rounds and report")
+    p.add_argument("--no-progress", action="store_true")
+    args = p.parse_args(argv)
+    if args.rounds < 1 or args.rollouts < 1:
+        sys.exit("dagger: --rounds and --rollouts must be at least 1")
+    env, out, log = args.env, args.out.resolve(), []
+    common = ["--env", env, "--data", str(args.data)]
+    quiet = ["--no-progress"] if args.no_progress else []
+    evals = ["--workers", str(args.workers)] if args.workers else []
+    evals += ["--max-steps", str(args.max_steps)] if args.max_steps else []
+    policy(["train", "--model", "all", *common, "--preset", args.preset, "--out",
+            str(args.models), *quiet], log)
+    test_file = EvalRequest(env, args.data, out=args.evals, episodes=args.episodes,
+                            step_limit=args.max_steps).default_episode_file()
+    rows = {0: {"models": args.models, "evals": args.evals, "visits": 0}}
+    for variant in VARIANTS:
+        policy(["eval", *common, "--models", str(args.models), "--out", str(args.evals),
+                "--episodes", str(args.episodes), "--variant", variant, *evals, *quiet], log)
+    autoencoder_folder = model_folder(args.models, env, "pano_autoencoder")
+    autoencoder, autoencoder_sha256 = load_autoencoder(autoencoder_folder)
+    world, visits = WorldArgs(args.data, env).open(), []
+    for r in range(1, args.rounds + 1):
+        here, before = out / f"round-{r}", rows[r - 1]["models"]
+        rollouts = here / "rollouts"
+        policy(["eval", *common, "--models", str(before), "--out", str(rollouts), "--goals",
+                "train", "--episodes", str(args.rollouts), "--seed", str(r), "--variant",
+                "loc", *evals, *quiet], log)
+        print(f"== round {r}: label, render and embed the visits", file=sys.stderr, flush=True)
+        visits.append(here / "visits")
+        episode_file = EvalRequest(env, args.data, out=rollouts, episodes=args.rollouts,
+                                   goals="train", seed=r,
+                                   step_limit=args.max_steps).default_episode_file()
+        dagger.collect(visits[-1], run_folder(rollouts, env, "loc"), episode_file, world,
+                       autoencoder, autoencoder_sha256, not args.no_progress)
+        models = here / "models"
+        for type_name in ("pano_autoencoder", "pano_goal_checker"):
+            link = model_folder(models, env, type_name)
+            if not link.exists():
+                link.parent.mkdir(parents=True, exist_ok=True)
+                link.symlink_to(model_folder(args.models, env, type_name).resolve())
+        request = Request(model="nav", env=env, data=args.data, out=models, preset=args.preset,
+                          autoencoder=autoencoder_folder, dagger=tuple(visits),
+                          progress=not args.no_progress,
+                          command=f"python pipelines/dagger.py --env {env} (round {r})")
+        print(f"== round {r}: train the policy on the trajectories and {len(visits)} "
+              "round(s) of visits", file=sys.stderr, flush=True)
+        train(request)
+        for variant in VARIANTS:
+            policy(["eval", *common, "--models", str(models), "--out", str(here / "eval"),
+                    "--episode-file", str(test_file), "--variant", variant, *evals, *quiet],
+                   log)
+        rows[r] = {"models": models, "evals": here / "eval",
+                   "visits": sum(dagger.load(v, autoencoder_sha256).meta["visits"]
+                                 for v in visits)}
+    report(args, rows, log)
+    return 0
+
+
+def report(args: argparse.Namespace, rows: dict[int, dict], log: list[str]) -> None:
+    """``dagger.md`` and ``dagger.json``: per round the policy's accuracy and the navigator."""
+    env, results, table = args.env, {}, []
+    lines = ["| round | visits trained on | policy accuracy (test goals) |", "|---|---|---|"]
+    for r, row in rows.items():
+        nav = json.loads((model_folder(row["models"], env, "pano_nav") / METRICS).read_text())
+        results[r] = {v: json.loads((run_folder(row["evals"], env, v) / "results.json")
+                                    .read_text()) for v in VARIANTS}
+        results[r]["policy_accuracy"] = nav["test"]["test_accuracy"]
+        lines.append(f"| {r} | {row['visits']:,} | {nav['test']['test_accuracy']:.3f} |")
+        table += [(f"round {r}, {v}", results[r][v]["summary"]) for v in VARIANTS]
+    text = [f"# DAgger, {env}, preset {args.preset}\n",
+            f"Round 0 is the policy trained on the expert trajectories alone; round r adds the "
+            f"states the policy of round r - 1 reached in {args.rollouts} rollouts to training "
+            "goals, labelled by the expert. Every round on the same test episodes; 95 % "
+            "intervals bootstrapped by goal.\n", *lines, "", markdown_table(table, env),
+            "## Commands\n", "```", *log, "```"]
+    write_text(args.out / "dagger.md", "\n".join(text) + "\n")
+    write_text(args.out / "dagger.json", json.dumps({"results": results, "commands": log},
+                                                    indent=2, default=str))
+    print(f"report: {args.out / 'dagger.md'}", file=sys.stderr)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

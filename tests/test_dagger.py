@@ -1,0 +1,104 @@
+"""DAgger: the expert's label at any pose, the visits as training examples, and
+``pipelines/dagger.py`` end to end on the tiny preset (rollouts, labels, a retrained policy,
+its evaluation beside round 0)."""
+
+import json
+import math
+import runpy
+import subprocess
+import sys
+from collections import Counter
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from pano_dataset.expert.goals import Goal
+from pano_dataset.expert.trajectories import NO_LABEL, expert_actions, expert_trajectories
+from pano_dataset.sim.actions import Action
+from pano_dataset.sim.pose import Pose2D
+from pano_policy.training.dagger import Visits
+from pano_policy.training.samples import STOP, Examples
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_the_expert_labels_any_pose_with_its_first_action(house2_map, house2_sim):
+    (goal,) = house2_map.sample_poses(np.random.default_rng(3), 1)
+    (traj,) = expert_trajectories(house2_sim, house2_map, Goal(0, goal, "train"), 1,
+                                  np.random.default_rng(4), Counter())
+    start, robot = traj.start, house2_sim.robot
+    at_goal = Pose2D(goal.x, goal.y, 0.0)
+    # the trajectory's own start plans the same path: the same first action
+    ahead = traj.plan[3]  # the plan every 10 cm: 30 cm along it
+    toward = math.atan2(ahead[1] - start.y, ahead[0] - start.x)
+    labels = expert_actions(house2_map, robot, (goal.x, goal.y),
+                            [start, at_goal, Pose2D(start.x, start.y, toward),
+                             Pose2D(start.x, start.y, toward + math.pi)])
+    assert labels[0] == int(traj.actions[0])
+    assert labels[1] == int(Action.STOP)
+    assert labels[2] == int(Action.FORWARD)  # facing the path: drive on
+    assert labels[3] in (int(Action.LEFT), int(Action.RIGHT))  # facing away: turn back
+    # along the whole trajectory the expert mostly agrees with itself
+    along = expert_actions(house2_map, robot, (goal.x, goal.y), traj.poses)
+    assert np.mean(along == np.array([int(a) for a in traj.actions])) > 0.8
+    outside = Pose2D(-100.0, -100.0, 0.0)  # off the map: no plan reaches the goal
+    assert expert_actions(house2_map, robot, (goal.x, goal.y), [outside])[0] == NO_LABEL
+
+
+def test_visits_join_the_training_split_only_with_their_rows_past_the_trajectories():
+    base = Examples(np.array([[0, 0], [0, 1]]), np.array([[0, 1], [0, 1]]), 2, np.array([0, 1]),
+                    np.array([0, 0]), np.array([0]), np.array([1]))
+    labels = np.array([0, NO_LABEL, 2, STOP, 1])
+    visits = Visits(np.zeros((5, 3), np.float32), np.array([7, 7, 7, 9, 9]),
+                    np.array([1, 1, 1, 0, 0]), labels, np.zeros((5, 4), np.float16), {})
+    goal_rows = np.array([[10, 11], [20, 21]])
+    extra = visits.examples(goal_rows, [-1, 0], 2, with_stop=False, first_row=2)
+    # history within a rollout, its first frame repeated; rows counted from 2
+    assert extra.frames.tolist() == [[2, 2], [3, 4], [5, 6]]
+    assert extra.labels.tolist() == [0, 2, 1] and extra.goals.tolist() == [[20, 21]] * 2 + [
+        [10, 11]]
+    joined = base.with_training(extra)
+    assert joined.train.tolist() == [0, 2, 3, 4] and joined.test.tolist() == [1]
+    assert joined.labels.tolist() == [0, 1, 0, 2, 1]
+    assert len(visits.examples(goal_rows, [-1, 0], 2, with_stop=True, first_row=2).labels) == 4
+
+
+def _dagger(data, models, tmp_path):
+    cmd = [sys.executable, str(ROOT / "pipelines" / "dagger.py"), "--env", "house2",
+           "--preset", "tiny", "--rollouts", "2", "--episodes", "1", "--max-steps", "25",
+           "--workers", "1", "--data", str(data), "--models", str(models), "--evals",
+           str(tmp_path / "evals"), "--out", str(tmp_path / "out"), "--no-progress"]
+    return subprocess.run(cmd, capture_output=True, text=True, timeout=600, cwd=tmp_path)
+
+
+def test_a_dagger_round_trains_on_the_visits_and_is_evaluated_beside_round_0(tiny_models,
+                                                                             tmp_path):
+    data, models = tiny_models
+    result = _dagger(data, models, tmp_path)
+    assert result.returncode == 0, result.stderr[-3000:]
+    round1 = tmp_path / "out" / "round-1"
+    meta = json.loads((round1 / "visits" / "meta.json").read_text())
+    assert meta["rollouts"] == 2 and meta["visits"] > 0
+    assert sum(meta["labels"].values()) == meta["visits"]
+    trained = json.loads((round1 / "models" / "pano" / "house2-pano_nav" / "training.json")
+                         .read_text())
+    assert trained["dagger"] == [meta]
+    report = (tmp_path / "out" / "dagger.md").read_text()
+    for row in ("| round 0, loc |", "| round 0, no-loc |", "| round 1, loc |",
+                "| round 1, no-loc |"):
+        assert row in report
+    again = _dagger(data, models, tmp_path)
+    assert again.returncode == 0, again.stderr[-3000:]
+    assert (again.stdout + again.stderr).count("up to date") >= 8
+    # the starting models are untouched: round 1 trained into its own folder
+    assert "dagger" not in json.loads((models / "pano" / "house2-pano_nav" / "training.json")
+                                      .read_text())
+
+
+@pytest.mark.parametrize("bad", [["--rounds", "0"], ["--rollouts", "0"]])
+def test_bad_counts_are_refused_before_any_work(bad, tmp_path):
+    main = runpy.run_path(str(ROOT / "pipelines" / "dagger.py"))["main"]
+    with pytest.raises(SystemExit, match="at least 1"):
+        main(["--env", "house2", *bad, "--out", str(tmp_path / "out")])
+    assert not (tmp_path / "out").exists()
