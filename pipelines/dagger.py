@@ -80,7 +80,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--no-progress", action="store_true")
     args = p.parse_args(argv)
     if args.rounds < 1 or args.rollouts < 1:
-        sys.exit("dagger: --rounds and --rollouts must be at least 1")
+        p.error("--rounds and --rollouts must be at least 1")
     env, out, log = args.env, args.out.resolve(), []
     common = ["--env", env, "--data", str(args.data)]
     quiet = ["--no-progress"] if args.no_progress else []

@@ -97,8 +97,9 @@ def test_a_dagger_round_trains_on_the_visits_and_is_evaluated_beside_round_0(tin
 
 
 @pytest.mark.parametrize("bad", [["--rounds", "0"], ["--rollouts", "0"]])
-def test_bad_counts_are_refused_before_any_work(bad, tmp_path):
+def test_bad_counts_are_refused_before_any_work(bad, tmp_path, capsys):
     main = runpy.run_path(str(ROOT / "pipelines" / "dagger.py"))["main"]
-    with pytest.raises(SystemExit, match="at least 1"):
+    with pytest.raises(SystemExit) as exit:
         main(["--env", "house2", *bad, "--out", str(tmp_path / "out")])
+    assert exit.value.code == 2 and "at least 1" in capsys.readouterr().err
     assert not (tmp_path / "out").exists()
