@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import shlex
 import sys
 from pathlib import Path
 
@@ -28,14 +29,13 @@ def cmd_train(args: argparse.Namespace) -> int:
         learning_rate=args.lr, seed=args.seed, device=args.device,
         progress=not args.no_progress,
         autoencoder=Path(args.autoencoder) if args.autoencoder else None,
-        encoder_layers=args.encoder_layers, compression=args.compression)
+        encoder_layers=args.encoder_layers, compression=args.compression,
+        command=args.command_line)
     train(request)
     return 0
 
 
 def cmd_eval(args: argparse.Namespace) -> int:
-    import shlex
-
     from pano_dataset.build.config import lerobot_home
     from pano_policy.evaluation.agents import AgentSpec
     from pano_policy.evaluation.run import EvalRequest, eval_home, evaluate
@@ -54,7 +54,7 @@ def cmd_eval(args: argparse.Namespace) -> int:
         episode_file=Path(args.episode_file) if args.episode_file else None, seed=args.seed,
         step_limit=args.max_steps, workers=args.workers or default_workers(),
         renderer=args.renderer, progress=not args.no_progress, overwrite=args.overwrite,
-        command=" ".join(["pano-policy", *map(shlex.quote, sys.argv[1:])]))
+        command=args.command_line)
     evaluate(request)
     return 0
 
@@ -191,7 +191,10 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
     args = build_parser().parse_args(argv)
+    # what a model card and results.json record: the command as run, from a shell or a pipeline
+    args.command_line = shlex.join(["pano-policy", *argv])
     debug = args.debug or os.environ.get("PANO_DEBUG") == "1"
     try:
         return args.func(args)

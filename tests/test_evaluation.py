@@ -288,6 +288,8 @@ def test_the_expert_succeeds_and_the_random_agent_does_not(tiny_build, tmp_path,
     assert random["summary"]["success"]["value"] <= 0.4
     # the same episode file served both
     assert result["episodes"]["file"] == random["episodes"]["file"]
+    assert random["command"].startswith("pano-policy eval --env house2") and random[
+        "command"].endswith("--agent random --episodes 5")  # as run, in-process here
     capsys.readouterr()
     assert _eval(data, tmp_path, "--agent", "expert", "--episodes", "5") == 0
     assert "up to date" in capsys.readouterr().err

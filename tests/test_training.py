@@ -4,6 +4,7 @@ in one line before any work."""
 
 import json
 import os
+import shlex
 import shutil
 import signal
 import subprocess
@@ -27,9 +28,13 @@ FILES = {"config.json", "model.safetensors", "README.md", "metrics.json", "train
          "training_curve.png"}
 
 
+def _train_argv(data, out, *extra):
+    return ["train", "--env", "house2", "--preset", "tiny", "--data", str(data), "--out",
+            str(out), "--no-progress", "--device", "cpu", *extra]
+
+
 def _train(data, out, *extra):
-    return main(["train", "--env", "house2", "--preset", "tiny", "--data", str(data), "--out",
-                 str(out), "--no-progress", "--device", "cpu", *extra])
+    return main(_train_argv(data, out, *extra))
 
 
 @pytest.fixture(scope="module")
@@ -60,7 +65,10 @@ def test_all_trains_the_three_models_into_self_contained_folders(trained):
             root = data / d["repo_id"].split("/")[1]
             assert d["content_sha256"] == manifest(root)["content_sha256"]
             assert d["repo_id"] in card and d["content_sha256"][:16] in card
-        assert record["command"].startswith("pano-policy") and "training_curve.png" in card
+        # the command as run (here in-process, as the pipelines run it), not this process's argv
+        command = shlex.join(["pano-policy", *_train_argv(data, out, "--model", "all")])
+        assert record["command"] == command and command in card
+        assert "training_curve.png" in card
         test = json.loads((folder / "metrics.json").read_text())["test"]
         assert test["best_epoch"] >= 1
     assert json.loads((_folder(out, "pano_nav") / "config.json").read_text())[
