@@ -81,7 +81,11 @@ def main(argv: list[str] | None = None) -> int:
     args = p.parse_args(argv)
     if args.rounds < 1 or args.rollouts < 1:
         p.error("--rounds and --rollouts must be at least 1")
-    env, out, log = args.env, args.out.resolve(), []
+    # the report's commands: this one (which also labels the visits and trains each round's
+    # policy), then each pano-policy step it ran
+    env, out = args.env, args.out.resolve()
+    log = [shlex.join(["python", "pipelines/dagger.py",
+                       *(sys.argv[1:] if argv is None else argv)])]
     common = ["--env", env, "--data", str(args.data)]
     quiet = ["--no-progress"] if args.no_progress else []
     evals = ["--workers", str(args.workers)] if args.workers else []

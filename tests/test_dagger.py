@@ -86,7 +86,7 @@ def test_a_dagger_round_trains_on_the_visits_and_is_evaluated_beside_round_0(tin
     assert trained["dagger"] == [meta]
     report = (tmp_path / "out" / "dagger.md").read_text()
     for row in ("| round 0, loc |", "| round 0, no-loc |", "| round 1, loc |",
-                "| round 1, no-loc |"):
+                "| round 1, no-loc |", "python pipelines/dagger.py --env house2 --preset tiny"):
         assert row in report
     again = _dagger(data, models, tmp_path)
     assert again.returncode == 0, again.stderr[-3000:]
