@@ -281,6 +281,10 @@ def test_the_expert_succeeds_and_the_random_agent_does_not(tiny_build, tmp_path,
     assert s["spl_expert"]["value"] > 0.95 and s["oor"]["value"] >= 1.0
     assert {"episodes.csv", "results.md", "trajectories.png", "episodes.jsonl"} <= {
         p.name for p in run.iterdir()}
+    plain = tmp_path / "plain.txt"
+    plain.write_text("")  # results are as readable as any file the user writes
+    for name in ("results.json", "results.md", "episodes.csv"):
+        assert (run / name).stat().st_mode & 0o777 == plain.stat().st_mode & 0o777, name
     text = (run / "results.md").read_text()
     assert "| expert" in text and "| nearest training goal | episodes | success |" in text
     assert _eval(data, tmp_path, "--agent", "random", "--episodes", "5") == 0

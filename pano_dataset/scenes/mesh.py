@@ -74,11 +74,15 @@ def scene_mesh(scene: Scene, rects: np.ndarray) -> tuple[np.ndarray, ...]:
 
 
 def atomic_write(path: Path, write) -> None:
-    """Write ``path`` through ``write(tmp_name)`` and a rename, so it is whole or absent."""
+    """Write ``path`` through ``write(tmp_name)`` and a rename, so it is whole or absent; with
+    the permissions a plain ``open`` gives (``mkstemp`` makes its file owner-only)."""
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name + ".", suffix=".partial")
     os.close(fd)
     try:
         write(tmp)
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)
         os.replace(tmp, path)
     finally:
         if os.path.exists(tmp):
