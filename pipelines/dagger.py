@@ -123,7 +123,7 @@ def main(argv: list[str] | None = None) -> int:
         request = Request(model="nav", env=env, data=args.data, out=models, preset=args.preset,
                           autoencoder=autoencoder_folder, dagger=tuple(visits),
                           progress=not args.no_progress,
-                          command=f"python pipelines/dagger.py --env {env} (round {r})")
+                          command=f"{log[0]}  # round {r}")
         print(f"== round {r}: train the policy on the trajectories and {len(visits)} "
               "round(s) of visits", file=sys.stderr, flush=True)
         train(request)

@@ -84,6 +84,7 @@ def test_a_dagger_round_trains_on_the_visits_and_is_evaluated_beside_round_0(tin
     trained = json.loads((round1 / "models" / "pano" / "house2-pano_nav" / "training.json")
                          .read_text())
     assert trained["dagger"] == [meta]
+    assert trained["command"].startswith("python pipelines/dagger.py --env house2 --preset tiny")
     report = (tmp_path / "out" / "dagger.md").read_text()
     for row in ("| round 0, loc |", "| round 0, no-loc |", "| round 1, loc |",
                 "| round 1, no-loc |", "python pipelines/dagger.py --env house2 --preset tiny"):
