@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import shlex
 import sys
 from pathlib import Path
 
@@ -99,7 +100,6 @@ def _show_dataset(path: Path, out: str | None) -> int:
 
 
 def cmd_build(args: argparse.Namespace) -> int:
-    import shlex
     import time
 
     from .build.config import BuildConfig, default_workers, preset_values
@@ -125,7 +125,7 @@ def cmd_build(args: argparse.Namespace) -> int:
         executor=args.executor, ray_address=args.ray_address,
         cpus_per_task=1.0 if args.cpus_per_task is None else args.cpus_per_task,
         overwrite=args.overwrite,
-        command=" ".join(["pano-dataset", *map(shlex.quote, sys.argv[1:])]),
+        command=args.command_line,
         source=scene.source["path"] if scene.source else None, import_options=options,
         license=args.license, **values)
     t0 = time.time()
@@ -335,7 +335,10 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
     args = build_parser().parse_args(argv)
+    # what manifests and cards record: the command as run, from a shell or a pipeline
+    args.command_line = shlex.join(["pano-dataset", *argv])
     if args.debug:
         os.environ["PANO_DEBUG"] = "1"  # inherited by the build's workers
     try:

@@ -57,6 +57,14 @@ def test_show_writes_a_png(tmp_path):
     assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 20_000
 
 
+def test_manifests_record_the_command_as_run(tiny_build):
+    # conftest builds in-process, as the pipelines do: pytest's own argv must not leak in
+    for root in tiny_build.values():
+        command = json.loads((root / "pano" / "manifest.json").read_text())["command"]
+        assert command == "pano-dataset build --env house2 --preset tiny --workers 2"
+        assert command in (root / "README.md").read_text()
+
+
 def test_info_describes_a_root_and_a_folder_of_roots(tiny_build, capsys):
     traj = tiny_build["trajectories"]
     assert main(["info", str(traj.parent), "--json"]) == 0

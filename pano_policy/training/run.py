@@ -87,7 +87,10 @@ class Request:
     dagger: tuple[Path, ...] = ()
     """Visits folders (``training.dagger``) whose labelled states join the policy's training
     split; ``pipelines/dagger.py`` makes them."""
-    command: str = field(default_factory=lambda: shlex.join(["pano-policy", *sys.argv[1:]]))
+    command: str = field(default_factory=lambda: shlex.join([Path(sys.argv[0]).name,
+                                                             *sys.argv[1:]]))
+    """The command line recorded in the model card; ``pano-policy`` passes the one it ran, a
+    library caller gets its own process's."""
 
     def check(self) -> None:
         """Refuse bad values before any work."""
