@@ -46,7 +46,8 @@ def cmd_eval(args: argparse.Namespace) -> int:
                      policy=Path(args.policy) if args.policy else None,
                      policy_variant=args.policy_variant, seed=args.seed,
                      config=tuple((k, v) for k, v in (("check_trigger", args.check_trigger),
-                                                      ("check_accept", args.check_accept))
+                                                      ("check_accept", args.check_accept),
+                                                      ("loc_radius", args.loc_radius))
                                   if v is not None))
     request = EvalRequest(
         env=args.env, data=Path(args.data or lerobot_home() / "pano"), agent=spec,
@@ -130,6 +131,9 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--check-accept", type=float,
                    help="navigator: mean P(at goal) over the check that says done (default "
                         "0.9, the paper's)")
+    e.add_argument("--loc-radius", type=float,
+                   help="navigator, loc: metres from the goal within which it says done "
+                        "(default 0.5, the success radius)")
     e.add_argument("--models", help="models root (default: $PANO_MODELS_HOME, else "
                                     "~/.cache/pano/models)")
     e.add_argument("--policy", help="a LeRobot policy folder, for --agent lerobot")

@@ -9,7 +9,9 @@ Needs the environment's datasets and its three trained models under ``--models``
 A round ``r`` (under ``<out>/round-<r>/``):
 
 1. ``rollouts/``: ``pano-policy eval --goals train --variant loc`` with the previous round's
-   policy (round 1: the models under ``--models``), ``--rollouts`` episodes of seed ``r``.
+   policy (round 1: the models under ``--models``), ``--rollouts`` episodes of seed ``r``,
+   each ended by LOC within ``--stop-radius`` of its goal (default 0.5 m, the success
+   radius; a smaller one keeps the policy driving, and labelled, closer in).
 2. ``visits/``: each pose where the policy chose an action, labelled by the expert, its frame
    rendered and embedded by the autoencoder.
 3. ``models/pano/<env>-pano_nav``: the policy trained on the trajectories and the visits of
@@ -33,9 +35,11 @@ from pathlib import Path
 
 from pano_dataset.build.config import lerobot_home
 from pano_policy.cli import main as policy_main
+from pano_policy.evaluation.agents import AgentSpec
 from pano_policy.evaluation.harness import WorldArgs
 from pano_policy.evaluation.report import markdown_table, write_text
 from pano_policy.evaluation.run import EvalRequest, eval_home
+from pano_policy.navigator.navigator import NavigatorConfig
 from pano_policy.training import dagger
 from pano_policy.training.run import METRICS, Request, load_autoencoder, models_home, train
 
@@ -56,8 +60,8 @@ def policy(argv: list[str], log: list[str]) -> None:
     log.append(line)
 
 
-def run_folder(evals: Path, env: str, variant: str) -> Path:
-    return evals / env / f"navigator-{variant}"
+def run_folder(evals: Path, env: str, variant: str, config: tuple = ()) -> Path:
+    return evals / env / AgentSpec("navigator", variant, config=config).tag()
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -67,6 +71,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--rollouts", type=int, default=1400,
                    help="policy rollouts per round (default 1,400: the default datasets' "
                         "trajectory count)")
+    p.add_argument("--stop-radius", type=float, default=NavigatorConfig.loc_radius,
+                   help="metres: the rollouts end within this distance of their goal "
+                        "(default 0.5, the success radius)")
     p.add_argument("--episodes", type=int, default=400, help="test episodes (default 400)")
     p.add_argument("--preset", default="default", help="tiny, default or paper")
     p.add_argument("--workers", type=int, help="evaluation workers (default: every core)")
@@ -81,6 +88,8 @@ def main(argv: list[str] | None = None) -> int:
     args = p.parse_args(argv)
     if args.rounds < 1 or args.rollouts < 1:
         p.error("--rounds and --rollouts must be at least 1")
+    if not args.stop_radius > 0:
+        p.error(f"--stop-radius must be a positive number of metres, got {args.stop_radius}")
     # the report's commands: this one (which also labels the visits and trains each round's
     # policy), then each pano-policy step it ran
     env, out = args.env, args.out.resolve()
@@ -101,18 +110,22 @@ def main(argv: list[str] | None = None) -> int:
     autoencoder_folder = model_folder(args.models, env, "pano_autoencoder")
     autoencoder, autoencoder_sha256 = load_autoencoder(autoencoder_folder)
     world, visits = WorldArgs(args.data, env).open(), []
+    # the rollouts' LOC radius names their results folder only where it is not the default
+    stop = (() if args.stop_radius == NavigatorConfig.loc_radius
+            else (("loc_radius", args.stop_radius),))
+    stop_flags = [f"--loc-radius={v:g}" for _, v in stop]
     for r in range(1, args.rounds + 1):
         here, before = out / f"round-{r}", rows[r - 1]["models"]
         rollouts = here / "rollouts"
         policy(["eval", *common, "--models", str(before), "--out", str(rollouts), "--goals",
                 "train", "--episodes", str(args.rollouts), "--seed", str(r), "--variant",
-                "loc", *evals, *quiet], log)
+                "loc", *stop_flags, *evals, *quiet], log)
         print(f"== round {r}: label, render and embed the visits", file=sys.stderr, flush=True)
         visits.append(here / "visits")
         episode_file = EvalRequest(env, args.data, out=rollouts, episodes=args.rollouts,
                                    goals="train", seed=r,
                                    step_limit=args.max_steps).default_episode_file()
-        dagger.collect(visits[-1], run_folder(rollouts, env, "loc"), episode_file, world,
+        dagger.collect(visits[-1], run_folder(rollouts, env, "loc", stop), episode_file, world,
                        autoencoder, autoencoder_sha256, not args.no_progress)
         models = here / "models"
         for type_name in ("pano_autoencoder", "pano_goal_checker"):
@@ -152,8 +165,9 @@ def report(args: argparse.Namespace, rows: dict[int, dict], log: list[str]) -> N
     text = [f"# DAgger, {env}, preset {args.preset}\n",
             f"Round 0 is the policy trained on the expert trajectories alone; round r adds the "
             f"states the policy of round r - 1 reached in {args.rollouts} rollouts to training "
-            "goals, labelled by the expert. Every round on the same test episodes; 95 % "
-            "intervals bootstrapped by goal.\n", *lines, "", markdown_table(table, env),
+            f"goals (each ended within {args.stop_radius:g} m of its goal), labelled by the "
+            "expert. Every round on the same test episodes; 95 % intervals bootstrapped by "
+            "goal.\n", *lines, "", markdown_table(table, env),
             "## Commands\n", "```", *log, "```"]
     write_text(args.out / "dagger.md", "\n".join(text) + "\n")
     write_text(args.out / "dagger.json", json.dumps({"results": results, "commands": log},

@@ -64,11 +64,11 @@ def test_visits_join_the_training_split_only_with_their_rows_past_the_trajectori
     assert len(visits.examples(goal_rows, [-1, 0], 2, with_stop=True, first_row=2).labels) == 4
 
 
-def _dagger(data, models, tmp_path):
+def _dagger(data, models, tmp_path, *extra):
     cmd = [sys.executable, str(ROOT / "pipelines" / "dagger.py"), "--env", "house2",
            "--preset", "tiny", "--rollouts", "2", "--episodes", "1", "--max-steps", "25",
            "--workers", "1", "--data", str(data), "--models", str(models), "--evals",
-           str(tmp_path / "evals"), "--out", str(tmp_path / "out"), "--no-progress"]
+           str(tmp_path / "evals"), "--out", str(tmp_path / "out"), "--no-progress", *extra]
     return subprocess.run(cmd, capture_output=True, text=True, timeout=600, cwd=tmp_path)
 
 
@@ -95,12 +95,27 @@ def test_a_dagger_round_trains_on_the_visits_and_is_evaluated_beside_round_0(tin
     # the starting models are untouched: round 1 trained into its own folder
     assert "dagger" not in json.loads((models / "pano" / "house2-pano_nav" / "training.json")
                                       .read_text())
+    # rollouts ended closer in: their own folder, the visits collected again from them and the
+    # policy trained again on those
+    closer = _dagger(data, models, tmp_path, "--stop-radius", "0.2")
+    assert closer.returncode == 0, closer.stderr[-3000:]
+    run = round1 / "rollouts" / "house2" / "navigator-loc-loc-radius0.2"
+    assert json.loads((run / "run.json").read_text())["agent"]["config"] == [["loc_radius", 0.2]]
+    assert "collecting again" in closer.stderr
+    again_meta = json.loads((round1 / "visits" / "meta.json").read_text())
+    assert again_meta["records_sha256"] != meta["records_sha256"]
+    retrained = json.loads((round1 / "models" / "pano" / "house2-pano_nav" / "training.json")
+                           .read_text())
+    assert retrained["dagger"] == [again_meta]
+    assert "within 0.2 m of its goal" in (tmp_path / "out" / "dagger.md").read_text()
 
 
-@pytest.mark.parametrize("bad", [["--rounds", "0"], ["--rollouts", "0"]])
-def test_bad_counts_are_refused_before_any_work(bad, tmp_path, capsys):
+@pytest.mark.parametrize("bad, says", [(["--rounds", "0"], "at least 1"),
+                                       (["--rollouts", "0"], "at least 1"),
+                                       (["--stop-radius", "0"], "must be a positive number")])
+def test_bad_values_are_refused_before_any_work(bad, says, tmp_path, capsys):
     main = runpy.run_path(str(ROOT / "pipelines" / "dagger.py"))["main"]
     with pytest.raises(SystemExit) as exit:
         main(["--env", "house2", *bad, "--out", str(tmp_path / "out")])
-    assert exit.value.code == 2 and "at least 1" in capsys.readouterr().err
+    assert exit.value.code == 2 and says in capsys.readouterr().err
     assert not (tmp_path / "out").exists()

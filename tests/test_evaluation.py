@@ -338,6 +338,8 @@ def test_bad_input_is_one_line_before_any_work(tiny_models, tmp_path, capsys):
     one_line_error(capsys, [*base, "--episodes", "0"], "--episodes")
     one_line_error(capsys, [*base, "--check-accept", "1.5", "--models", str(models)],
                    "--check-accept must be a probability")
+    one_line_error(capsys, [*base, "--loc-radius", "0", "--models", str(models)],
+                   "--loc-radius must be a positive")
     one_line_error(capsys, [*base, "--agent", "expert", "--check-accept", "0.5"],
                    "takes no config overrides")
     one_line_error(capsys, [*base, "--env", "house1"], "house1-panoramas")

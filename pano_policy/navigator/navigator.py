@@ -57,6 +57,9 @@ class NavigatorConfig:
             if not isinstance(value, (int, float)) or not 0.0 <= value < 1.0:
                 raise PanoError(f"--{name.replace('_', '-')} must be a probability in [0, 1), "
                                 f"got {value!r}")
+        if not isinstance(self.loc_radius, (int, float)) or not self.loc_radius > 0:
+            raise PanoError(f"--loc-radius must be a positive number of metres, got "
+                            f"{self.loc_radius!r}")
 
     @classmethod
     def from_overrides(cls, overrides: tuple[tuple[str, float], ...]) -> NavigatorConfig:

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import json
 import shutil
+import sys
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -122,9 +123,15 @@ def embed_poses(world, encoder, poses: np.ndarray, progress: bool = True) -> np.
 def collect(folder: Path, rollouts: Path, episode_file: Path, world, autoencoder,
             autoencoder_sha256: str, progress: bool = True) -> Visits:
     """The visits of the finished rollout run in ``rollouts`` (over ``episode_file``), written
-    to ``folder`` once; a folder already whole is read instead."""
+    to ``folder`` once; a folder already whole is read instead, unless it was collected from
+    other rollouts (then it is collected again)."""
     if (folder / META).is_file():
-        return load(folder, autoencoder_sha256)
+        visits = load(folder, autoencoder_sha256)
+        made_from = rollouts / RECORDS
+        if not made_from.is_file() or visits.meta.get("records_sha256") == file_sha256(made_from):
+            return visits
+        print(f"{folder}: collected from other rollouts than {rollouts}; collecting again",
+              file=sys.stderr)
     records = read_records(rollouts / RECORDS)
     episodes = EpisodeSet.load(episode_file)
     if len(records) != len(episodes.episodes):
