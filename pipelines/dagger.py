@@ -33,7 +33,7 @@ import shlex
 import sys
 from pathlib import Path
 
-from pano_dataset.build.config import lerobot_home
+from pano_dataset.build.config import default_workers, lerobot_home
 from pano_policy.cli import main as policy_main
 from pano_policy.evaluation.agents import AgentSpec
 from pano_policy.evaluation.harness import WorldArgs
@@ -126,7 +126,8 @@ def main(argv: list[str] | None = None) -> int:
                                    goals="train", seed=r,
                                    step_limit=args.max_steps).default_episode_file()
         dagger.collect(visits[-1], run_folder(rollouts, env, "loc", stop), episode_file, world,
-                       autoencoder, autoencoder_sha256, not args.no_progress)
+                       autoencoder, autoencoder_sha256, not args.no_progress,
+                       args.workers or default_workers())
         models = here / "models"
         for type_name in ("pano_autoencoder", "pano_goal_checker"):
             link = model_folder(models, env, type_name)

@@ -17,7 +17,9 @@ from pano_dataset.expert.goals import Goal
 from pano_dataset.expert.trajectories import NO_LABEL, expert_actions, expert_trajectories
 from pano_dataset.sim.actions import Action
 from pano_dataset.sim.pose import Pose2D
-from pano_policy.training.dagger import Visits
+from pano_policy.evaluation.episodes import EpisodeSet
+from pano_policy.evaluation.harness import RECORDS, WorldArgs, read_records
+from pano_policy.training.dagger import Visits, label_visits
 from pano_policy.training.samples import STOP, Examples
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -73,7 +75,7 @@ def _dagger(data, models, tmp_path, *extra):
 
 
 def test_a_dagger_round_trains_on_the_visits_and_is_evaluated_beside_round_0(tiny_models,
-                                                                             tmp_path):
+                                                                             tmp_path, capsys):
     data, models = tiny_models
     result = _dagger(data, models, tmp_path)
     assert result.returncode == 0, result.stderr[-3000:]
@@ -89,6 +91,23 @@ def test_a_dagger_round_trains_on_the_visits_and_is_evaluated_beside_round_0(tin
     for row in ("| round 0, loc |", "| round 0, no-loc |", "| round 1, loc |",
                 "| round 1, no-loc |", "python pipelines/dagger.py --env house2 --preset tiny"):
         assert row in report
+    # labelling on two processes gives the labels the pipeline's one did
+    rollouts = round1 / "rollouts" / "house2" / "navigator-loc"
+    episodes = EpisodeSet.load(rollouts.parent / "episodes-train-2-seed1-limit25.json.gz")
+    with np.load(round1 / "visits" / "visits.npz") as stored:
+        labels = stored["labels"]
+    world = WorldArgs(data, "house2").open()
+    two = label_visits(world, episodes, read_records(rollouts / RECORDS), workers=2)
+    assert np.array_equal(two["labels"], labels)
+    # the collection benchmark runs on these rollouts and prints every figure
+    bench = runpy.run_path(str(ROOT / "pipelines" / "bench_dagger.py"))["main"]
+    assert bench(["--rollouts", str(round1 / "rollouts"), "--env", "house2", "--data", str(data),
+                  "--models", str(models), "--count", "2", "--workers", "1"]) == 0
+    printed = capsys.readouterr().out
+    for row in ("| label_visits, 1 process(es) |", "| raw: plan per pose, 1 process |",
+                "| embed_poses (render + embed) |", "| raw: encode, batches of 256 |",
+                "labels the same on every worker count: True"):
+        assert row in printed
     again = _dagger(data, models, tmp_path)
     assert again.returncode == 0, again.stderr[-3000:]
     assert (again.stdout + again.stderr).count("up to date") >= 8

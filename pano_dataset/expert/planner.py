@@ -140,8 +140,11 @@ class GoalPlanner:
         return float(self._unit_costs[cell]) * step + math.dist(
             xy, self._coarse_to_world(np.array([cell]))[0])
 
-    def plan(self, starts: list[tuple[float, float]]) -> list[Plan | None]:
-        """A plan per start (None where the goal cannot be reached from it)."""
+    def plan(self, starts: list[tuple[float, float]], geodesic: bool = True
+             ) -> list[Plan | None]:
+        """A plan per start (None where the goal cannot be reached from it). ``geodesic=False``
+        leaves the plans' geodesic length unmeasured (NaN): the string-pulling it takes is
+        about half a plan's cost, and labelling a pose needs only the waypoints."""
         expert, costs, unit = self._fields()
         out: list[Plan | None] = []
         for start in starts:
@@ -152,8 +155,10 @@ class GoalPlanner:
             # tracebacks run from the goal to the start: reverse them
             path = self._coarse_to_world(np.array(expert.traceback(cell))[::-1])
             path = np.vstack([start, path, self.goal])
-            geo = self._coarse_to_world(np.array(unit.traceback(cell))[::-1])
-            geo = self.navmap.string_pull(np.vstack([start, geo, self.goal]))
-            length = float(np.linalg.norm(np.diff(geo, axis=0), axis=1).sum())
+            length = math.nan
+            if geodesic:
+                geo = self._coarse_to_world(np.array(unit.traceback(cell))[::-1])
+                geo = self.navmap.string_pull(np.vstack([start, geo, self.goal]))
+                length = float(np.linalg.norm(np.diff(geo, axis=0), axis=1).sum())
             out.append(Plan(resample(path), length))
         return out

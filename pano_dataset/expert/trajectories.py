@@ -129,7 +129,7 @@ def expert_actions(navmap: NavMap, robot, goal: tuple[float, float], poses: list
     out = np.full(len(poses), NO_LABEL, np.int64)
     for k, pose in enumerate(poses):
         try:
-            (plan,) = planner.plan([(pose.x, pose.y)])
+            (plan,) = planner.plan([(pose.x, pose.y)], geodesic=False)
         except ValueError:  # not in the free space (a pose grazing the eroded map's edge)
             continue
         if plan is not None:

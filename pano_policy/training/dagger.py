@@ -18,8 +18,11 @@ after rollout), ``embeddings.npy`` (float16, (visits, D)) and ``meta.json``, wri
 from __future__ import annotations
 
 import json
+import multiprocessing
 import shutil
 import sys
+from concurrent.futures import ProcessPoolExecutor
+from contextlib import nullcontext
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -72,10 +75,28 @@ class Visits:
                         np.zeros(0, np.int64))
 
 
-def label_visits(world, episodes: EpisodeSet, records: dict) -> dict[str, np.ndarray]:
+_labeller: dict = {}
+
+
+def _init_labeller(navmap, robot, planner) -> None:
+    _labeller.update(navmap=navmap, robot=robot, planner=planner)
+
+
+def _label(job: tuple[tuple[float, float], list[Pose2D]]) -> np.ndarray:
+    goal, poses = job
+    return expert_actions(_labeller["navmap"], _labeller["robot"], goal, poses,
+                          _labeller["planner"])
+
+
+def label_visits(world, episodes: EpisodeSet, records: dict, workers: int = 1,
+                 progress: bool = False) -> dict[str, np.ndarray]:
     """Every policy action's pose in the finished rollouts (``Record``s of the run over
-    ``episodes``), with the expert's action from there toward the rollout's goal."""
-    poses, rollout, goal, labels = [], [], [], []
+    ``episodes``), with the expert's action from there toward the rollout's goal; the
+    rollouts are labelled ``workers`` at a time (each plans on its own, so they share
+    nothing)."""
+    from tqdm import tqdm
+
+    poses, rollout, goal, jobs = [], [], [], []
     for k in sorted(records):
         record, episode = records[k], episodes.episodes[k]
         if episode.goal_index is None:
@@ -86,12 +107,21 @@ def label_visits(world, episodes: EpisodeSet, records: dict) -> dict[str, np.nda
         if not at:
             continue
         poses.append(np.array([(p.x, p.y, p.yaw) for p in at], np.float32))
-        labels.append(expert_actions(world.navmap, world.sim.robot,
-                                     (episode.goal.x, episode.goal.y), at, world.planner))
+        jobs.append(((episode.goal.x, episode.goal.y), at))
         rollout.append(np.full(len(at), k, np.int64))
         goal.append(np.full(len(at), episode.goal_index, np.int64))
     if not poses:
         raise PanoError("the rollouts hold no policy action to label")
+    initargs = (world.navmap, world.sim.robot, world.planner)
+    pool = (ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn"),
+                                initializer=_init_labeller, initargs=initargs)
+            if workers > 1 else nullcontext())
+    with pool:
+        if workers == 1:
+            _init_labeller(*initargs)
+        results = pool.map(_label, jobs, chunksize=8) if workers > 1 else map(_label, jobs)
+        labels = list(tqdm(results, total=len(jobs), desc="label visits", unit="rollout",
+                           disable=not progress, leave=False))
     join = np.concatenate
     return {"poses": join(poses), "rollout": join(rollout), "goal_index": join(goal),
             "labels": join(labels)}
@@ -121,10 +151,11 @@ def embed_poses(world, encoder, poses: np.ndarray, progress: bool = True) -> np.
 
 
 def collect(folder: Path, rollouts: Path, episode_file: Path, world, autoencoder,
-            autoencoder_sha256: str, progress: bool = True) -> Visits:
+            autoencoder_sha256: str, progress: bool = True, workers: int = 1) -> Visits:
     """The visits of the finished rollout run in ``rollouts`` (over ``episode_file``), written
     to ``folder`` once; a folder already whole is read instead, unless it was collected from
-    other rollouts (then it is collected again)."""
+    other rollouts (then it is collected again). Labelling runs on ``workers`` processes;
+    rendering and embedding in this one."""
     if (folder / META).is_file():
         visits = load(folder, autoencoder_sha256)
         made_from = rollouts / RECORDS
@@ -138,7 +169,7 @@ def collect(folder: Path, rollouts: Path, episode_file: Path, world, autoencoder
         raise PanoError(f"{rollouts}: {len(records)} of {len(episodes.episodes)} rollouts "
                         "finished; run the rollouts to the end first")
     world.check_episodes(episodes)
-    arrays = label_visits(world, episodes, records)
+    arrays = label_visits(world, episodes, records, workers, progress)
     embeddings = embed_poses(world, autoencoder.encoder, arrays["poses"], progress)
     tmp = folder.with_name(folder.name + ".partial")
     shutil.rmtree(tmp, ignore_errors=True)
