@@ -109,7 +109,7 @@ def main(argv: list[str] | None = None) -> int:
                 "--episodes", str(args.episodes), "--variant", variant, *evals, *quiet], log)
     autoencoder_folder = model_folder(args.models, env, "pano_autoencoder")
     autoencoder, autoencoder_sha256 = load_autoencoder(autoencoder_folder)
-    world, visits = WorldArgs(args.data, env).open(), []
+    world_args, visits = WorldArgs(args.data, env), []
     # the rollouts' LOC radius names their results folder only where it is not the default
     stop = (() if args.stop_radius == NavigatorConfig.loc_radius
             else (("loc_radius", args.stop_radius),))
@@ -125,8 +125,8 @@ def main(argv: list[str] | None = None) -> int:
         episode_file = EvalRequest(env, args.data, out=rollouts, episodes=args.rollouts,
                                    goals="train", seed=r,
                                    step_limit=args.max_steps).default_episode_file()
-        dagger.collect(visits[-1], run_folder(rollouts, env, "loc", stop), episode_file, world,
-                       autoencoder, autoencoder_sha256, not args.no_progress,
+        dagger.collect(visits[-1], run_folder(rollouts, env, "loc", stop), episode_file,
+                       world_args, autoencoder, autoencoder_sha256, not args.no_progress,
                        args.workers or default_workers())
         models = here / "models"
         for type_name in ("pano_autoencoder", "pano_goal_checker"):
@@ -166,8 +166,8 @@ def report(args: argparse.Namespace, rows: dict[int, dict], log: list[str]) -> N
     text = [f"# DAgger, {env}, preset {args.preset}\n",
             f"Round 0 is the policy trained on the expert trajectories alone; round r adds the "
             f"states the policy of round r - 1 reached in {args.rollouts} rollouts to training "
-            f"goals (each ended within {args.stop_radius:g} m of its goal), labelled by the "
-            "expert. Every round on the same test episodes; 95 % intervals bootstrapped by "
+            f"goals (LOC saying done within {args.stop_radius:g} m of the goal), labelled by "
+            "the expert. Every round on the same test episodes; 95 % intervals bootstrapped by "
             "goal.\n", *lines, "", markdown_table(table, env),
             "## Commands\n", "```", *log, "```"]
     write_text(args.out / "dagger.md", "\n".join(text) + "\n")

@@ -19,7 +19,8 @@ from pano_dataset.sim.actions import Action
 from pano_dataset.sim.pose import Pose2D
 from pano_policy.evaluation.episodes import EpisodeSet
 from pano_policy.evaluation.harness import RECORDS, WorldArgs, read_records
-from pano_policy.training.dagger import Visits, label_visits
+from pano_policy.training.dagger import Visits, Workers, embed_poses, label_visits
+from pano_policy.training.run import load_autoencoder
 from pano_policy.training.samples import STOP, Examples
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -91,22 +92,28 @@ def test_a_dagger_round_trains_on_the_visits_and_is_evaluated_beside_round_0(tin
     for row in ("| round 0, loc |", "| round 0, no-loc |", "| round 1, loc |",
                 "| round 1, no-loc |", "python pipelines/dagger.py --env house2 --preset tiny"):
         assert row in report
-    # labelling on two processes gives the labels the pipeline's one did
+    # labelling and rendering on two processes give the labels and embeddings the pipeline's
+    # one process did
     rollouts = round1 / "rollouts" / "house2" / "navigator-loc"
     episodes = EpisodeSet.load(rollouts.parent / "episodes-train-2-seed1-limit25.json.gz")
     with np.load(round1 / "visits" / "visits.npz") as stored:
         labels = stored["labels"]
-    world = WorldArgs(data, "house2").open()
-    two = label_visits(world, episodes, read_records(rollouts / RECORDS), workers=2)
-    assert np.array_equal(two["labels"], labels)
+    world_args = WorldArgs(data, "house2")
+    with Workers(world_args.open(), world_args, 2) as pool:
+        two = label_visits(episodes, read_records(rollouts / RECORDS), pool)
+        assert np.array_equal(two["labels"], labels)
+        embedded = embed_poses(load_autoencoder(models / "pano" / "house2-pano_autoencoder")[0]
+                               .encoder, two["poses"], pool, progress=False)
+    assert np.array_equal(embedded, np.load(round1 / "visits" / "embeddings.npy"))
     # the collection benchmark runs on these rollouts and prints every figure
     bench = runpy.run_path(str(ROOT / "pipelines" / "bench_dagger.py"))["main"]
     assert bench(["--rollouts", str(round1 / "rollouts"), "--env", "house2", "--data", str(data),
                   "--models", str(models), "--count", "2", "--workers", "1"]) == 0
     printed = capsys.readouterr().out
     for row in ("| label_visits, 1 process(es) |", "| raw: plan per pose, 1 process |",
-                "| embed_poses (render + embed) |", "| raw: encode, batches of 256 |",
-                "labels the same on every worker count: True"):
+                "| embed_poses (render + embed), 1 process(es) |",
+                "| raw: encode, batches of 256 |",
+                "labels and embeddings the same on every worker count: True"):
         assert row in printed
     again = _dagger(data, models, tmp_path)
     assert again.returncode == 0, again.stderr[-3000:]
@@ -126,7 +133,7 @@ def test_a_dagger_round_trains_on_the_visits_and_is_evaluated_beside_round_0(tin
     retrained = json.loads((round1 / "models" / "pano" / "house2-pano_nav" / "training.json")
                            .read_text())
     assert retrained["dagger"] == [again_meta]
-    assert "within 0.2 m of its goal" in (tmp_path / "out" / "dagger.md").read_text()
+    assert "done within 0.2 m of the goal" in (tmp_path / "out" / "dagger.md").read_text()
 
 
 @pytest.mark.parametrize("bad, says", [(["--rounds", "0"], "at least 1"),

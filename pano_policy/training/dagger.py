@@ -21,8 +21,9 @@ import json
 import multiprocessing
 import shutil
 import sys
+from collections import deque
+from collections.abc import Iterator
 from concurrent.futures import ProcessPoolExecutor
-from contextlib import nullcontext
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -75,25 +76,62 @@ class Visits:
                         np.zeros(0, np.int64))
 
 
-_labeller: dict = {}
+_worker: dict = {}  # this process's world, in a pool's worker or for in-process work
 
 
-def _init_labeller(navmap, robot, planner) -> None:
-    _labeller.update(navmap=navmap, robot=robot, planner=planner)
+def _init_worker(world_args) -> None:
+    _worker["world"] = world_args.open()
 
 
 def _label(job: tuple[tuple[float, float], list[Pose2D]]) -> np.ndarray:
-    goal, poses = job
-    return expert_actions(_labeller["navmap"], _labeller["robot"], goal, poses,
-                          _labeller["planner"])
+    world, (goal, poses) = _worker["world"], job
+    return expert_actions(world.navmap, world.sim.robot, goal, poses, world.planner)
 
 
-def label_visits(world, episodes: EpisodeSet, records: dict, workers: int = 1,
+def _render(poses: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    frames = [_worker["world"].sim.render(Pose2D(*map(float, p))) for p in poses]
+    return np.stack([f.rgb for f in frames]), np.stack([f.depth for f in frames])
+
+
+class Workers:
+    """Maps a job over the world on ``workers`` processes (spawned, each opening its own world
+    from ``world_args``: they plan and render) or, with one, in this process's ``world``.
+    Results come in order, at most ``2 * workers`` jobs ahead of the consumer (rendered frames
+    would otherwise pile up while the encoder catches up)."""
+
+    def __init__(self, world, world_args, workers: int = 1):
+        self.world, self.world_args, self.workers, self.pool = world, world_args, workers, None
+
+    def __enter__(self) -> Workers:
+        if self.workers > 1:
+            self.pool = ProcessPoolExecutor(
+                self.workers, mp_context=multiprocessing.get_context("spawn"),
+                initializer=_init_worker, initargs=(self.world_args,))
+        return self
+
+    def __exit__(self, *exc) -> None:
+        if self.pool is not None:
+            self.pool.shutdown(cancel_futures=True)
+
+    def map(self, fn, jobs: list) -> Iterator:
+        if self.pool is None:
+            _worker["world"] = self.world
+            yield from map(fn, jobs)
+            return
+        pending: deque = deque()
+        for job in jobs:
+            pending.append(self.pool.submit(fn, job))
+            if len(pending) >= 2 * self.workers:
+                yield pending.popleft().result()
+        while pending:
+            yield pending.popleft().result()
+
+
+def label_visits(episodes: EpisodeSet, records: dict, workers: Workers,
                  progress: bool = False) -> dict[str, np.ndarray]:
     """Every policy action's pose in the finished rollouts (``Record``s of the run over
-    ``episodes``), with the expert's action from there toward the rollout's goal; the
-    rollouts are labelled ``workers`` at a time (each plans on its own, so they share
-    nothing)."""
+    ``episodes``), with the expert's action from there toward the rollout's goal (a rollout
+    a job: each plans on its own)."""
     from tqdm import tqdm
 
     poses, rollout, goal, jobs = [], [], [], []
@@ -112,50 +150,43 @@ def label_visits(world, episodes: EpisodeSet, records: dict, workers: int = 1,
         goal.append(np.full(len(at), episode.goal_index, np.int64))
     if not poses:
         raise PanoError("the rollouts hold no policy action to label")
-    initargs = (world.navmap, world.sim.robot, world.planner)
-    pool = (ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn"),
-                                initializer=_init_labeller, initargs=initargs)
-            if workers > 1 else nullcontext())
-    with pool:
-        if workers == 1:
-            _init_labeller(*initargs)
-        results = pool.map(_label, jobs, chunksize=8) if workers > 1 else map(_label, jobs)
-        labels = list(tqdm(results, total=len(jobs), desc="label visits", unit="rollout",
-                           disable=not progress, leave=False))
+    labels = list(tqdm(workers.map(_label, jobs), total=len(jobs), desc="label visits",
+                       unit="rollout", disable=not progress, leave=False))
     join = np.concatenate
     return {"poses": join(poses), "rollout": join(rollout), "goal_index": join(goal),
             "labels": join(labels)}
 
 
-def embed_poses(world, encoder, poses: np.ndarray, progress: bool = True) -> np.ndarray:
-    """(N, D) float16 embeddings of the frames rendered at ``poses``."""
+def embed_poses(encoder, poses: np.ndarray, workers: Workers, progress: bool = True
+                ) -> np.ndarray:
+    """(N, D) float16 embeddings of the frames rendered at ``poses`` (rendered by
+    ``workers``, ``RENDER_BATCH`` at a time, and encoded in this process as they come)."""
     from tqdm import tqdm
 
     out = np.empty((len(poses), encoder.config.embedding_dim), DTYPE)
     was_training = encoder.training
     encoder.eval()
+    batches = [poses[at:at + RENDER_BATCH] for at in range(0, len(poses), RENDER_BATCH)]
     try:
         with torch.inference_mode(), tqdm(total=len(poses), desc="render + embed visits",
                                           unit="frame", disable=not progress,
                                           leave=False) as bar:
-            for at in range(0, len(poses), RENDER_BATCH):
-                frames = [world.sim.render(Pose2D(*map(float, p)))
-                          for p in poses[at:at + RENDER_BATCH]]
-                rgb = np.stack([f.rgb for f in frames])
-                depth = np.stack([f.depth for f in frames])
-                out[at:at + len(frames)] = encoder.embed(rgb, depth).numpy().astype(DTYPE)
-                bar.update(len(frames))
+            at = 0
+            for rgb, depth in workers.map(_render, batches):
+                out[at:at + len(rgb)] = encoder.embed(rgb, depth).numpy().astype(DTYPE)
+                at += len(rgb)
+                bar.update(len(rgb))
     finally:
         encoder.train(was_training)
     return out
 
 
-def collect(folder: Path, rollouts: Path, episode_file: Path, world, autoencoder,
+def collect(folder: Path, rollouts: Path, episode_file: Path, world_args, autoencoder,
             autoencoder_sha256: str, progress: bool = True, workers: int = 1) -> Visits:
     """The visits of the finished rollout run in ``rollouts`` (over ``episode_file``), written
     to ``folder`` once; a folder already whole is read instead, unless it was collected from
-    other rollouts (then it is collected again). Labelling runs on ``workers`` processes;
-    rendering and embedding in this one."""
+    other rollouts (then it is collected again). ``world_args`` opens the rollouts' world;
+    ``workers`` processes label and render, this one encodes."""
     if (folder / META).is_file():
         visits = load(folder, autoencoder_sha256)
         made_from = rollouts / RECORDS
@@ -168,9 +199,11 @@ def collect(folder: Path, rollouts: Path, episode_file: Path, world, autoencoder
     if len(records) != len(episodes.episodes):
         raise PanoError(f"{rollouts}: {len(records)} of {len(episodes.episodes)} rollouts "
                         "finished; run the rollouts to the end first")
+    world = world_args.open()
     world.check_episodes(episodes)
-    arrays = label_visits(world, episodes, records, workers, progress)
-    embeddings = embed_poses(world, autoencoder.encoder, arrays["poses"], progress)
+    with Workers(world, world_args, workers) as pool:
+        arrays = label_visits(episodes, records, pool, progress)
+        embeddings = embed_poses(autoencoder.encoder, arrays["poses"], pool, progress)
     tmp = folder.with_name(folder.name + ".partial")
     shutil.rmtree(tmp, ignore_errors=True)
     tmp.mkdir(parents=True)
