@@ -6,10 +6,9 @@
 Takes the first ``--count`` rollouts of a finished DAgger rollout run and times the two steps
 of ``pano_policy/training/dagger.collect``:
 
-- **labelling** (``label_visits``: the expert's action at every pose) and **render + embed**
-  (``embed_poses``: workers render batches of 256, this process encodes them) on each
-  ``--workers`` count (labelling includes a pool's start: spawning, each worker opening the
-  world);
+- **labelling** (``label_visits``: the expert's action at every pose) on each ``--workers``
+  count (a pool's start included: spawning, each worker opening the world), and **render +
+  embed** (``embed_poses``, batches of 256, in this process);
 - beside the raw costs in this process: the plan per pose alone, and with its geodesic length
   (what each pose cost before labelling skipped it); rendering alone; encoding alone (batches
   of 256).
@@ -80,18 +79,15 @@ def main(argv: list[str] | None = None) -> int:
     world = world_args.open()
     autoencoder, _ = load_autoencoder(args.models / "pano" / f"{args.env}-pano_autoencoder")
     encoder = autoencoder.encoder.eval()
-    timings, labels, embeddings = {}, [], []
+    timings, labels = {}, []
     for workers in args.workers:
         with Workers(world, world_args, workers) as pool:
-            arrays, label = timed(dagger.label_visits, episodes, records, pool)
-            embedded, embed = timed(dagger.embed_poses, encoder, arrays["poses"], pool, False)
-        timings[workers] = (label, embed)
+            arrays, timings[workers] = timed(dagger.label_visits, episodes, records, pool)
         labels.append(arrays["labels"])
-        embeddings.append(embedded)
     poses = arrays["poses"]
     n = len(poses)
-    same = all(np.array_equal(labels[0], a) and np.array_equal(embeddings[0], b)
-               for a, b in zip(labels[1:], embeddings[1:], strict=True))
+    same = all(np.array_equal(labels[0], other) for other in labels[1:])
+    _, embed = timed(dagger.embed_poses, world, encoder, poses, False)
     plan = raw_plans(world, episodes, records, geodesic=False)
     plan_geodesic = raw_plans(world, episodes, records, geodesic=True)
     frames, render = timed(lambda: [world.sim.render(Pose2D(*map(float, q))) for q in poses])
@@ -108,16 +104,15 @@ def main(argv: list[str] | None = None) -> int:
           f"(torch threads {torch.get_num_threads()})\n")
     print("| step | seconds | poses/s |")
     print("|---|---|---|")
-    for workers, (label, embed) in timings.items():
+    for workers, label in timings.items():
         print(f"| label_visits, {workers} process(es) | {label:.1f} | {n / label:.0f} |")
-        print(f"| embed_poses (render + embed), {workers} process(es) | {embed:.1f} | "
-              f"{n / embed:.0f} |")
+    print(f"| embed_poses (render + embed), 1 process | {embed:.1f} | {n / embed:.0f} |")
     print(f"| raw: plan per pose, 1 process | {plan:.1f} | {n / plan:.0f} |")
     print(f"| raw: plan with its geodesic per pose, 1 process | {plan_geodesic:.1f} | "
           f"{n / plan_geodesic:.0f} |")
     print(f"| raw: render, 1 process | {render:.1f} | {n / render:.0f} |")
     print(f"| raw: encode, batches of {dagger.RENDER_BATCH} | {encode:.1f} | {n / encode:.0f} |")
-    print(f"\nlabels and embeddings the same on every worker count: {same}; peak RSS (largest "
+    print(f"\nlabels the same on every worker count: {same}; peak RSS (largest "
           f"process) {rss:.0f} MiB")
     return 0
 

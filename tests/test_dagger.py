@@ -19,8 +19,7 @@ from pano_dataset.sim.actions import Action
 from pano_dataset.sim.pose import Pose2D
 from pano_policy.evaluation.episodes import EpisodeSet
 from pano_policy.evaluation.harness import RECORDS, WorldArgs, read_records
-from pano_policy.training.dagger import Visits, Workers, embed_poses, label_visits
-from pano_policy.training.run import load_autoencoder
+from pano_policy.training.dagger import Visits, Workers, label_visits
 from pano_policy.training.samples import STOP, Examples
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -92,8 +91,7 @@ def test_a_dagger_round_trains_on_the_visits_and_is_evaluated_beside_round_0(tin
     for row in ("| round 0, loc |", "| round 0, no-loc |", "| round 1, loc |",
                 "| round 1, no-loc |", "python pipelines/dagger.py --env house2 --preset tiny"):
         assert row in report
-    # labelling and rendering on two processes give the labels and embeddings the pipeline's
-    # one process did
+    # labelling on two processes gives the labels the pipeline's one process did
     rollouts = round1 / "rollouts" / "house2" / "navigator-loc"
     episodes = EpisodeSet.load(rollouts.parent / "episodes-train-2-seed1-limit25.json.gz")
     with np.load(round1 / "visits" / "visits.npz") as stored:
@@ -101,19 +99,16 @@ def test_a_dagger_round_trains_on_the_visits_and_is_evaluated_beside_round_0(tin
     world_args = WorldArgs(data, "house2")
     with Workers(world_args.open(), world_args, 2) as pool:
         two = label_visits(episodes, read_records(rollouts / RECORDS), pool)
-        assert np.array_equal(two["labels"], labels)
-        embedded = embed_poses(load_autoencoder(models / "pano" / "house2-pano_autoencoder")[0]
-                               .encoder, two["poses"], pool, progress=False)
-    assert np.array_equal(embedded, np.load(round1 / "visits" / "embeddings.npy"))
+    assert np.array_equal(two["labels"], labels)
     # the collection benchmark runs on these rollouts and prints every figure
     bench = runpy.run_path(str(ROOT / "pipelines" / "bench_dagger.py"))["main"]
     assert bench(["--rollouts", str(round1 / "rollouts"), "--env", "house2", "--data", str(data),
                   "--models", str(models), "--count", "2", "--workers", "1"]) == 0
     printed = capsys.readouterr().out
     for row in ("| label_visits, 1 process(es) |", "| raw: plan per pose, 1 process |",
-                "| embed_poses (render + embed), 1 process(es) |",
+                "| embed_poses (render + embed), 1 process |",
                 "| raw: encode, batches of 256 |",
-                "labels and embeddings the same on every worker count: True"):
+                "labels the same on every worker count: True"):
         assert row in printed
     again = _dagger(data, models, tmp_path)
     assert again.returncode == 0, again.stderr[-3000:]

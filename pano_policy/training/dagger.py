@@ -88,16 +88,10 @@ def _label(job: tuple[tuple[float, float], list[Pose2D]]) -> np.ndarray:
     return expert_actions(world.navmap, world.sim.robot, goal, poses, world.planner)
 
 
-def _render(poses: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    frames = [_worker["world"].sim.render(Pose2D(*map(float, p))) for p in poses]
-    return np.stack([f.rgb for f in frames]), np.stack([f.depth for f in frames])
-
-
 class Workers:
     """Maps a job over the world on ``workers`` processes (spawned, each opening its own world
-    from ``world_args``: they plan and render) or, with one, in this process's ``world``.
-    Results come in order, at most ``2 * workers`` jobs ahead of the consumer (rendered frames
-    would otherwise pile up while the encoder catches up)."""
+    from ``world_args``) or, with one, in this process's ``world``. Results come in order, at
+    most ``2 * workers`` jobs ahead of the consumer."""
 
     def __init__(self, world, world_args, workers: int = 1):
         self.world, self.world_args, self.workers, self.pool = world, world_args, workers, None
@@ -157,25 +151,26 @@ def label_visits(episodes: EpisodeSet, records: dict, workers: Workers,
             "labels": join(labels)}
 
 
-def embed_poses(encoder, poses: np.ndarray, workers: Workers, progress: bool = True
-                ) -> np.ndarray:
-    """(N, D) float16 embeddings of the frames rendered at ``poses`` (rendered by
-    ``workers``, ``RENDER_BATCH`` at a time, and encoded in this process as they come)."""
+def embed_poses(world, encoder, poses: np.ndarray, progress: bool = True) -> np.ndarray:
+    """(N, D) float16 embeddings of the frames rendered at ``poses``, in this process: the
+    encoder's threads get every core (rendering in a pool while this process encoded was
+    slower, the encoder then sharing the cores with the renderers)."""
     from tqdm import tqdm
 
     out = np.empty((len(poses), encoder.config.embedding_dim), DTYPE)
     was_training = encoder.training
     encoder.eval()
-    batches = [poses[at:at + RENDER_BATCH] for at in range(0, len(poses), RENDER_BATCH)]
     try:
         with torch.inference_mode(), tqdm(total=len(poses), desc="render + embed visits",
                                           unit="frame", disable=not progress,
                                           leave=False) as bar:
-            at = 0
-            for rgb, depth in workers.map(_render, batches):
-                out[at:at + len(rgb)] = encoder.embed(rgb, depth).numpy().astype(DTYPE)
-                at += len(rgb)
-                bar.update(len(rgb))
+            for at in range(0, len(poses), RENDER_BATCH):
+                frames = [world.sim.render(Pose2D(*map(float, p)))
+                          for p in poses[at:at + RENDER_BATCH]]
+                rgb = np.stack([f.rgb for f in frames])
+                depth = np.stack([f.depth for f in frames])
+                out[at:at + len(frames)] = encoder.embed(rgb, depth).numpy().astype(DTYPE)
+                bar.update(len(frames))
     finally:
         encoder.train(was_training)
     return out
@@ -186,7 +181,7 @@ def collect(folder: Path, rollouts: Path, episode_file: Path, world_args, autoen
     """The visits of the finished rollout run in ``rollouts`` (over ``episode_file``), written
     to ``folder`` once; a folder already whole is read instead, unless it was collected from
     other rollouts (then it is collected again). ``world_args`` opens the rollouts' world;
-    ``workers`` processes label and render, this one encodes."""
+    ``workers`` processes label the poses, this one renders and embeds them."""
     if (folder / META).is_file():
         visits = load(folder, autoencoder_sha256)
         made_from = rollouts / RECORDS
@@ -203,7 +198,7 @@ def collect(folder: Path, rollouts: Path, episode_file: Path, world_args, autoen
     world.check_episodes(episodes)
     with Workers(world, world_args, workers) as pool:
         arrays = label_visits(episodes, records, pool, progress)
-        embeddings = embed_poses(autoencoder.encoder, arrays["poses"], pool, progress)
+    embeddings = embed_poses(world, autoencoder.encoder, arrays["poses"], progress)
     tmp = folder.with_name(folder.name + ".partial")
     shutil.rmtree(tmp, ignore_errors=True)
     tmp.mkdir(parents=True)
