@@ -7,7 +7,7 @@ Takes the first ``--count`` rollouts of a finished DAgger rollout run and times 
 of ``pano_policy/training/dagger.collect``:
 
 - **labelling** (``label_visits``: the expert's action at every pose) on each ``--workers``
-  count (a pool's start included: spawning, each worker opening the world), and **render +
+  count (a pool's start included: spawning, each worker receiving the map), and **render +
   embed** (``embed_poses``, batches of 256, in this process);
 - beside the raw costs in this process: the plan per pose alone, and with its geodesic length
   (what each pose cost before labelling skipped it); rendering alone; encoding alone (batches
@@ -33,7 +33,6 @@ from pano_dataset.sim.pose import Pose2D
 from pano_policy.evaluation.episodes import EpisodeSet
 from pano_policy.evaluation.harness import RECORDS, WorldArgs, read_records
 from pano_policy.training import dagger
-from pano_policy.training.dagger import Workers
 from pano_policy.training.run import load_autoencoder, models_home
 
 
@@ -75,14 +74,13 @@ def main(argv: list[str] | None = None) -> int:
     records = read_records(runs[0] / RECORDS)
     records = {k: records[k] for k in sorted(records)[:args.count]}
     episodes = EpisodeSet.load(files[0])
-    world_args = WorldArgs(args.data, args.env)
-    world = world_args.open()
+    world = WorldArgs(args.data, args.env).open()
     autoencoder, _ = load_autoencoder(args.models / "pano" / f"{args.env}-pano_autoencoder")
     encoder = autoencoder.encoder.eval()
     timings, labels = {}, []
     for workers in args.workers:
-        with Workers(world, world_args, workers) as pool:
-            arrays, timings[workers] = timed(dagger.label_visits, episodes, records, pool)
+        arrays, timings[workers] = timed(dagger.label_visits, world, episodes, records,
+                                         workers)
         labels.append(arrays["labels"])
     poses = arrays["poses"]
     n = len(poses)

@@ -109,7 +109,7 @@ def main(argv: list[str] | None = None) -> int:
                 "--episodes", str(args.episodes), "--variant", variant, *evals, *quiet], log)
     autoencoder_folder = model_folder(args.models, env, "pano_autoencoder")
     autoencoder, autoencoder_sha256 = load_autoencoder(autoencoder_folder)
-    world_args, visits = WorldArgs(args.data, env), []
+    world, visits = WorldArgs(args.data, env).open(), []
     # the rollouts' LOC radius names their results folder only where it is not the default
     stop = (() if args.stop_radius == NavigatorConfig.loc_radius
             else (("loc_radius", args.stop_radius),))
@@ -126,7 +126,7 @@ def main(argv: list[str] | None = None) -> int:
                                    goals="train", seed=r,
                                    step_limit=args.max_steps).default_episode_file()
         dagger.collect(visits[-1], run_folder(rollouts, env, "loc", stop), episode_file,
-                       world_args, autoencoder, autoencoder_sha256, not args.no_progress,
+                       world, autoencoder, autoencoder_sha256, not args.no_progress,
                        args.workers or default_workers())
         models = here / "models"
         for type_name in ("pano_autoencoder", "pano_goal_checker"):

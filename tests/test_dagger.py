@@ -19,7 +19,7 @@ from pano_dataset.sim.actions import Action
 from pano_dataset.sim.pose import Pose2D
 from pano_policy.evaluation.episodes import EpisodeSet
 from pano_policy.evaluation.harness import RECORDS, WorldArgs, read_records
-from pano_policy.training.dagger import Visits, Workers, label_visits
+from pano_policy.training.dagger import Visits, label_visits
 from pano_policy.training.samples import STOP, Examples
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -96,9 +96,8 @@ def test_a_dagger_round_trains_on_the_visits_and_is_evaluated_beside_round_0(tin
     episodes = EpisodeSet.load(rollouts.parent / "episodes-train-2-seed1-limit25.json.gz")
     with np.load(round1 / "visits" / "visits.npz") as stored:
         labels = stored["labels"]
-    world_args = WorldArgs(data, "house2")
-    with Workers(world_args.open(), world_args, 2) as pool:
-        two = label_visits(episodes, read_records(rollouts / RECORDS), pool)
+    two = label_visits(WorldArgs(data, "house2").open(), episodes,
+                       read_records(rollouts / RECORDS), workers=2)
     assert np.array_equal(two["labels"], labels)
     # the collection benchmark runs on these rollouts and prints every figure
     bench = runpy.run_path(str(ROOT / "pipelines" / "bench_dagger.py"))["main"]

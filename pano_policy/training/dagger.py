@@ -21,9 +21,8 @@ import json
 import multiprocessing
 import shutil
 import sys
-from collections import deque
-from collections.abc import Iterator
 from concurrent.futures import ProcessPoolExecutor
+from contextlib import nullcontext
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -76,56 +75,25 @@ class Visits:
                         np.zeros(0, np.int64))
 
 
-_worker: dict = {}  # this process's world, in a pool's worker or for in-process work
+_labeller: dict = {}  # a labelling worker's map, robot and planner settings
 
 
-def _init_worker(world_args) -> None:
-    _worker["world"] = world_args.open()
+def _init_labeller(navmap, robot, planner) -> None:
+    _labeller.update(navmap=navmap, robot=robot, planner=planner)
 
 
 def _label(job: tuple[tuple[float, float], list[Pose2D]]) -> np.ndarray:
-    world, (goal, poses) = _worker["world"], job
-    return expert_actions(world.navmap, world.sim.robot, goal, poses, world.planner)
+    goal, poses = job
+    return expert_actions(_labeller["navmap"], _labeller["robot"], goal, poses,
+                          _labeller["planner"])
 
 
-class Workers:
-    """Maps a job over the world on ``workers`` processes (spawned, each opening its own world
-    from ``world_args``) or, with one, in this process's ``world``. Results come in order, at
-    most ``2 * workers`` jobs ahead of the consumer."""
-
-    def __init__(self, world, world_args, workers: int = 1):
-        self.world, self.world_args, self.workers, self.pool = world, world_args, workers, None
-
-    def __enter__(self) -> Workers:
-        if self.workers > 1:
-            self.pool = ProcessPoolExecutor(
-                self.workers, mp_context=multiprocessing.get_context("spawn"),
-                initializer=_init_worker, initargs=(self.world_args,))
-        return self
-
-    def __exit__(self, *exc) -> None:
-        if self.pool is not None:
-            self.pool.shutdown(cancel_futures=True)
-
-    def map(self, fn, jobs: list) -> Iterator:
-        if self.pool is None:
-            _worker["world"] = self.world
-            yield from map(fn, jobs)
-            return
-        pending: deque = deque()
-        for job in jobs:
-            pending.append(self.pool.submit(fn, job))
-            if len(pending) >= 2 * self.workers:
-                yield pending.popleft().result()
-        while pending:
-            yield pending.popleft().result()
-
-
-def label_visits(episodes: EpisodeSet, records: dict, workers: Workers,
+def label_visits(world, episodes: EpisodeSet, records: dict, workers: int = 1,
                  progress: bool = False) -> dict[str, np.ndarray]:
     """Every policy action's pose in the finished rollouts (``Record``s of the run over
-    ``episodes``), with the expert's action from there toward the rollout's goal (a rollout
-    a job: each plans on its own)."""
+    ``episodes``), with the expert's action from there toward the rollout's goal, a rollout
+    a job on ``workers`` spawned processes (each gets the world's map, robot and planner
+    settings: labelling plans, it does not render)."""
     from tqdm import tqdm
 
     poses, rollout, goal, jobs = [], [], [], []
@@ -144,8 +112,15 @@ def label_visits(episodes: EpisodeSet, records: dict, workers: Workers,
         goal.append(np.full(len(at), episode.goal_index, np.int64))
     if not poses:
         raise PanoError("the rollouts hold no policy action to label")
-    labels = list(tqdm(workers.map(_label, jobs), total=len(jobs), desc="label visits",
-                       unit="rollout", disable=not progress, leave=False))
+    initargs = (world.navmap, world.sim.robot, world.planner)
+    with (ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn"),
+                              initializer=_init_labeller, initargs=initargs)
+          if workers > 1 else nullcontext()) as pool:
+        if pool is None:
+            _init_labeller(*initargs)
+        results = map(_label, jobs) if pool is None else pool.map(_label, jobs, chunksize=8)
+        labels = list(tqdm(results, total=len(jobs), desc="label visits", unit="rollout",
+                           disable=not progress, leave=False))
     join = np.concatenate
     return {"poses": join(poses), "rollout": join(rollout), "goal_index": join(goal),
             "labels": join(labels)}
@@ -176,12 +151,12 @@ def embed_poses(world, encoder, poses: np.ndarray, progress: bool = True) -> np.
     return out
 
 
-def collect(folder: Path, rollouts: Path, episode_file: Path, world_args, autoencoder,
+def collect(folder: Path, rollouts: Path, episode_file: Path, world, autoencoder,
             autoencoder_sha256: str, progress: bool = True, workers: int = 1) -> Visits:
     """The visits of the finished rollout run in ``rollouts`` (over ``episode_file``), written
     to ``folder`` once; a folder already whole is read instead, unless it was collected from
-    other rollouts (then it is collected again). ``world_args`` opens the rollouts' world;
-    ``workers`` processes label the poses, this one renders and embeds them."""
+    other rollouts (then it is collected again). ``workers`` processes label the poses, this
+    one renders and embeds them."""
     if (folder / META).is_file():
         visits = load(folder, autoencoder_sha256)
         made_from = rollouts / RECORDS
@@ -194,10 +169,8 @@ def collect(folder: Path, rollouts: Path, episode_file: Path, world_args, autoen
     if len(records) != len(episodes.episodes):
         raise PanoError(f"{rollouts}: {len(records)} of {len(episodes.episodes)} rollouts "
                         "finished; run the rollouts to the end first")
-    world = world_args.open()
     world.check_episodes(episodes)
-    with Workers(world, world_args, workers) as pool:
-        arrays = label_visits(episodes, records, pool, progress)
+    arrays = label_visits(world, episodes, records, workers, progress)
     embeddings = embed_poses(world, autoencoder.encoder, arrays["poses"], progress)
     tmp = folder.with_name(folder.name + ".partial")
     shutil.rmtree(tmp, ignore_errors=True)
