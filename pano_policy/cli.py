@@ -47,7 +47,8 @@ def cmd_eval(args: argparse.Namespace) -> int:
                      policy_variant=args.policy_variant, seed=args.seed,
                      config=tuple((k, v) for k, v in (("check_trigger", args.check_trigger),
                                                       ("check_accept", args.check_accept),
-                                                      ("loc_radius", args.loc_radius))
+                                                      ("loc_radius", args.loc_radius),
+                                                      ("unstick_turns", args.unstick_turns))
                                   if v is not None))
     request = EvalRequest(
         env=args.env, data=Path(args.data or lerobot_home() / "pano"), agent=spec,
@@ -134,6 +135,10 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--loc-radius", type=float,
                    help="navigator, loc: metres from the goal within which it says done "
                         "(default 0.5, the success radius)")
+    e.add_argument("--unstick-turns", type=int,
+                   help="navigator: after this many turns in place in a row the policy's "
+                        "actions are drawn from its softmax until it drives forward (default 0: "
+                        "argmax throughout, the paper's)")
     e.add_argument("--models", help="models root (default: $PANO_MODELS_HOME, else "
                                     "~/.cache/pano/models)")
     e.add_argument("--policy", help="a LeRobot policy folder, for --agent lerobot")

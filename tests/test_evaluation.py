@@ -249,6 +249,20 @@ def test_a_failed_check_resumes_the_policy_and_waits_before_the_next(world):
     assert Action.STOP not in actions[:first_end + 10]
 
 
+def test_a_policy_turning_in_place_draws_its_actions_until_it_drives_forward(world):
+    # the stand-in's argmax is left forever; after 5 turns in a row its actions are drawn from
+    # its softmax (forward and right 0.21 each), and a forward starts the count again
+    never = _Checker([], rest=0.0)
+    assert set(_navigate(world, never, limit=40)[0]) == {Action.LEFT}
+    actions = _navigate(world, never, limit=60, unstick_turns=5)[0]
+    assert actions == _navigate(world, never, limit=60, unstick_turns=5)[0]  # seeded
+    assert actions[:5] == [Action.LEFT] * 5 and Action.FORWARD in actions
+    since_forward = 0
+    for a in actions:
+        assert a == Action.LEFT or since_forward >= 5  # no draw before 5 turns in a row
+        since_forward = 0 if a == Action.FORWARD else since_forward + 1
+
+
 @pytest.mark.parametrize("view, turns, way", [(0, 0, None), (2, 9, Action.RIGHT),
                                              (6, 9, Action.LEFT), (1, 4, Action.RIGHT)])
 def test_alignment_turns_back_to_the_first_goal_view(world, view, turns, way):
@@ -340,6 +354,8 @@ def test_bad_input_is_one_line_before_any_work(tiny_models, tmp_path, capsys):
                    "--check-accept must be a probability")
     one_line_error(capsys, [*base, "--loc-radius", "0", "--models", str(models)],
                    "--loc-radius must be a positive")
+    one_line_error(capsys, [*base, "--unstick-turns", "-1", "--models", str(models)],
+                   "--unstick-turns must be a whole number")
     one_line_error(capsys, [*base, "--agent", "expert", "--check-accept", "0.5"],
                    "takes no config overrides")
     one_line_error(capsys, [*base, "--env", "house1"], "house1-panoramas")

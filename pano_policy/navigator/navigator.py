@@ -12,6 +12,11 @@ same autoencoder, which loading checks), then:
   paper's LOC, a goal checker without errors; the policy still never sees a position.
 - **policy-done**: the policy's own 4th output (the 5h8g-done model) says ``done``.
 
+A policy that has turned in place ``unstick_turns`` times in a row draws its next action from
+its softmax instead of the argmax, until it drives forward (pano's; off by default): argmax
+in a deterministic simulator can fall into a cycle of turns (left, right, left, ...) that
+lasts until the step limit.
+
 Before it emits ``done`` it turns to face the goal panorama's first view: the view whose
 embedding is nearest the current one tells the heading offset (45° a view), and it turns that
 many 10° steps back (the paper's local alignment). Every turn counts as a step.
@@ -23,6 +28,7 @@ import json
 from dataclasses import dataclass, fields
 from pathlib import Path
 
+import numpy as np
 import torch
 
 from pano_dataset.errors import PanoError
@@ -33,6 +39,7 @@ from pano_policy.evaluation.env import DEPTH, GOAL_DEPTH, GOAL_RGB, RGB
 
 VARIANTS = ("no-loc", "loc", "policy-done")
 DONE_POLICY = "5h8g-done"  # the pano_nav variant with a done output
+STREAM = 22  # seed stream of the navigator's draws (unstick_turns)
 
 
 @dataclass(frozen=True)
@@ -50,6 +57,10 @@ class NavigatorConfig:
     """Metres: LOC says done within this true distance of the goal."""
     align: bool = True
     """Turn to face the goal panorama's first view before done."""
+    unstick_turns: int = 0
+    """Policy turns in place in a row (checks and the alignment not counted) after which its
+    actions are drawn from its softmax, seeded by ``--seed`` and the episode, until it drives
+    forward (pano's, not the paper's); 0: argmax throughout."""
 
     def __post_init__(self) -> None:
         for name in ("check_trigger", "check_accept"):
@@ -60,6 +71,10 @@ class NavigatorConfig:
         if not isinstance(self.loc_radius, (int, float)) or not self.loc_radius > 0:
             raise PanoError(f"--loc-radius must be a positive number of metres, got "
                             f"{self.loc_radius!r}")
+        if (isinstance(self.unstick_turns, bool) or self.unstick_turns != int(self.unstick_turns)
+                or self.unstick_turns < 0):
+            raise PanoError(f"--unstick-turns must be a whole number of turns >= 0 (0: never), "
+                            f"got {self.unstick_turns!r}")
 
     @classmethod
     def from_overrides(cls, overrides: tuple[tuple[str, float], ...]) -> NavigatorConfig:
@@ -153,6 +168,8 @@ class Navigator(Agent):
         self.probabilities: list[float] = []
         self.check_means: list[float] = []  # each 360° check's mean P(at goal), for the record
         self.cooldown = 0
+        self.turns = 0  # the policy's turns in place since it last drove forward
+        self.rng = np.random.default_rng([self.spec.seed, STREAM, int(info["episode_id"])])
 
     @torch.no_grad()
     def embed(self, rgb, depth) -> torch.Tensor:
@@ -184,7 +201,7 @@ class Navigator(Agent):
         self.phase = "policy"
         logits = self.policy.step_embeddings(current, self.goal if self.first else None)
         self.first = False
-        action = Action(int(logits.argmax(-1)[0]))
+        action = self.choose(logits[0])
         may_check = self.cooldown == 0
         self.cooldown = max(0, self.cooldown - 1)
         if self.variant == "loc" and info["distance_to_goal"] <= self.config.loc_radius:
@@ -195,7 +212,19 @@ class Navigator(Agent):
                 and self.p_goal(current) > self.config.check_trigger):
             self.phase, self.checks = "check", self.checks + 1
             return int(Action.LEFT)
+        self.turns = self.turns + 1 if action in (Action.LEFT, Action.RIGHT) else 0
         return int(action)
+
+    def choose(self, logits: torch.Tensor) -> Action:
+        """The argmax, or a draw from the softmax once the policy has turned in place
+        ``unstick_turns`` times in a row."""
+        limit = self.config.unstick_turns
+        if limit and self.turns >= limit:
+            p = torch.softmax(logits.double(), -1).numpy()
+            action = Action(int(self.rng.choice(len(p), p=p / p.sum())))
+        else:
+            action = Action(int(logits.argmax()))
+        return action
 
     @property
     def turns_per_circle(self) -> int:
