@@ -12,6 +12,8 @@ A round ``r`` (under ``<out>/round-<r>/``):
    policy (round 1: the models under ``--models``), ``--rollouts`` episodes of seed ``r``,
    each ended by LOC within ``--stop-radius`` of its goal (default 0.5 m, the success
    radius; a smaller one keeps the policy driving, and labelled, closer in).
+   ``--unstick-turns N`` gives the navigator of the rollouts and of every evaluation (round
+   0's included) ``pano-policy eval --unstick-turns N``.
 2. ``visits/``: each pose where the policy chose an action, labelled by the expert, its frame
    rendered and embedded by the autoencoder.
 3. ``models/pano/<env>-pano_nav``: the policy trained on the trajectories and the visits of
@@ -64,6 +66,11 @@ def run_folder(evals: Path, env: str, variant: str, config: tuple = ()) -> Path:
     return evals / env / AgentSpec("navigator", variant, config=config).tag()
 
 
+def navigator_config(args: argparse.Namespace) -> tuple:
+    """The overrides of the navigator's defaults every run of the pipeline gets."""
+    return (("unstick_turns", args.unstick_turns),) if args.unstick_turns else ()
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--env", required=True)
@@ -74,6 +81,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--stop-radius", type=float, default=NavigatorConfig.loc_radius,
                    help="metres: the rollouts end within this distance of their goal "
                         "(default 0.5, the success radius)")
+    p.add_argument("--unstick-turns", type=int, default=0,
+                   help="the navigator's --unstick-turns in the rollouts and every evaluation "
+                        "(default 0: argmax throughout)")
     p.add_argument("--episodes", type=int, default=400, help="test episodes (default 400)")
     p.add_argument("--preset", default="default", help="tiny, default or paper")
     p.add_argument("--workers", type=int, help="evaluation workers (default: every core)")
@@ -90,6 +100,8 @@ def main(argv: list[str] | None = None) -> int:
         p.error("--rounds and --rollouts must be at least 1")
     if not args.stop_radius > 0:
         p.error(f"--stop-radius must be a positive number of metres, got {args.stop_radius}")
+    if args.unstick_turns < 0:
+        p.error(f"--unstick-turns must be at least 0, got {args.unstick_turns}")
     # the report's commands: this one (which also labels the visits and trains each round's
     # policy), then each pano-policy step it ran
     env, out = args.env, args.out.resolve()
@@ -99,6 +111,10 @@ def main(argv: list[str] | None = None) -> int:
     quiet = ["--no-progress"] if args.no_progress else []
     evals = ["--workers", str(args.workers)] if args.workers else []
     evals += ["--max-steps", str(args.max_steps)] if args.max_steps else []
+    # overrides of the navigator's defaults name the results folders (AgentSpec.tag), in the
+    # order pano-policy eval puts them
+    nav = navigator_config(args)
+    evals += [f"--unstick-turns={args.unstick_turns}"] if args.unstick_turns else []
     policy(["train", "--model", "all", *common, "--preset", args.preset, "--out",
             str(args.models), *quiet], log)
     test_file = EvalRequest(env, args.data, out=args.evals, episodes=args.episodes,
@@ -110,7 +126,6 @@ def main(argv: list[str] | None = None) -> int:
     autoencoder_folder = model_folder(args.models, env, "pano_autoencoder")
     autoencoder, autoencoder_sha256 = load_autoencoder(autoencoder_folder)
     world, visits = WorldArgs(args.data, env).open(), []
-    # the rollouts' LOC radius names their results folder only where it is not the default
     stop = (() if args.stop_radius == NavigatorConfig.loc_radius
             else (("loc_radius", args.stop_radius),))
     stop_flags = [f"--loc-radius={v:g}" for _, v in stop]
@@ -125,7 +140,7 @@ def main(argv: list[str] | None = None) -> int:
         episode_file = EvalRequest(env, args.data, out=rollouts, episodes=args.rollouts,
                                    goals="train", seed=r,
                                    step_limit=args.max_steps).default_episode_file()
-        dagger.collect(visits[-1], run_folder(rollouts, env, "loc", stop), episode_file,
+        dagger.collect(visits[-1], run_folder(rollouts, env, "loc", stop + nav), episode_file,
                        world, autoencoder, autoencoder_sha256, not args.no_progress,
                        args.workers or default_workers())
         models = here / "models"
@@ -158,8 +173,8 @@ def report(args: argparse.Namespace, rows: dict[int, dict], log: list[str]) -> N
     lines = ["| round | visits trained on | policy accuracy (test goals) |", "|---|---|---|"]
     for r, row in rows.items():
         nav = json.loads((model_folder(row["models"], env, "pano_nav") / METRICS).read_text())
-        results[r] = {v: json.loads((run_folder(row["evals"], env, v) / "results.json")
-                                    .read_text()) for v in VARIANTS}
+        results[r] = {v: json.loads((run_folder(row["evals"], env, v, navigator_config(args))
+                                     / "results.json").read_text()) for v in VARIANTS}
         results[r]["policy_accuracy"] = nav["test"]["test_accuracy"]
         lines.append(f"| {r} | {row['visits']:,} | {nav['test']['test_accuracy']:.3f} |")
         table += [(f"round {r}, {v}", results[r][v]["summary"]) for v in VARIANTS]
@@ -168,7 +183,10 @@ def report(args: argparse.Namespace, rows: dict[int, dict], log: list[str]) -> N
             f"states the policy of round r - 1 reached in {args.rollouts} rollouts to training "
             f"goals (LOC saying done within {args.stop_radius:g} m of the goal), labelled by "
             "the expert. Every round on the same test episodes; 95 % intervals bootstrapped by "
-            "goal.\n", *lines, "", markdown_table(table, env),
+            "goal."
+            + (f" The navigator draws its actions from the policy's softmax after "
+               f"{args.unstick_turns} turns in place in a row (--unstick-turns)."
+               if args.unstick_turns else "") + "\n", *lines, "", markdown_table(table, env),
             "## Commands\n", "```", *log, "```"]
     write_text(args.out / "dagger.md", "\n".join(text) + "\n")
     write_text(args.out / "dagger.json", json.dumps({"results": results, "commands": log},

@@ -115,12 +115,16 @@ def test_a_dagger_round_trains_on_the_visits_and_is_evaluated_beside_round_0(tin
     # the starting models are untouched: round 1 trained into its own folder
     assert "dagger" not in json.loads((models / "pano" / "house2-pano_nav" / "training.json")
                                       .read_text())
-    # rollouts ended closer in: their own folder, the visits collected again from them and the
-    # policy trained again on those
-    closer = _dagger(data, models, tmp_path, "--stop-radius", "0.2")
+    # rollouts ended closer in, by a navigator that breaks its turns in place: their own
+    # folder, the visits collected again from them and the policy trained again on those; the
+    # evaluations in folders of their own too
+    closer = _dagger(data, models, tmp_path, "--stop-radius", "0.2", "--unstick-turns", "5")
     assert closer.returncode == 0, closer.stderr[-3000:]
-    run = round1 / "rollouts" / "house2" / "navigator-loc-loc-radius0.2"
-    assert json.loads((run / "run.json").read_text())["agent"]["config"] == [["loc_radius", 0.2]]
+    run = round1 / "rollouts" / "house2" / "navigator-loc-loc-radius0.2-unstick-turns5"
+    assert json.loads((run / "run.json").read_text())["agent"]["config"] == [
+        ["loc_radius", 0.2], ["unstick_turns", 5]]
+    assert (round1 / "eval" / "house2" / "navigator-no-loc-unstick-turns5" / "results.json"
+            ).is_file()
     assert "collecting again" in closer.stderr
     again_meta = json.loads((round1 / "visits" / "meta.json").read_text())
     assert again_meta["records_sha256"] != meta["records_sha256"]
@@ -132,7 +136,8 @@ def test_a_dagger_round_trains_on_the_visits_and_is_evaluated_beside_round_0(tin
 
 @pytest.mark.parametrize("bad, says", [(["--rounds", "0"], "at least 1"),
                                        (["--rollouts", "0"], "at least 1"),
-                                       (["--stop-radius", "0"], "must be a positive number")])
+                                       (["--stop-radius", "0"], "must be a positive number"),
+                                       (["--unstick-turns", "-1"], "at least 0")])
 def test_bad_values_are_refused_before_any_work(bad, says, tmp_path, capsys):
     main = runpy.run_path(str(ROOT / "pipelines" / "dagger.py"))["main"]
     with pytest.raises(SystemExit) as exit:
