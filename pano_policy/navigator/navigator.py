@@ -71,8 +71,9 @@ class NavigatorConfig:
         if not isinstance(self.loc_radius, (int, float)) or not self.loc_radius > 0:
             raise PanoError(f"--loc-radius must be a positive number of metres, got "
                             f"{self.loc_radius!r}")
-        if (isinstance(self.unstick_turns, bool) or self.unstick_turns != int(self.unstick_turns)
-                or self.unstick_turns < 0):
+        turns = self.unstick_turns
+        if (isinstance(turns, bool) or not isinstance(turns, (int, float)) or turns != int(turns)
+                or turns < 0):
             raise PanoError(f"--unstick-turns must be a whole number of turns >= 0 (0: never), "
                             f"got {self.unstick_turns!r}")
 
