@@ -154,8 +154,8 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--out", help="results root (default: $PANO_EVAL_HOME, else "
                                  "~/.cache/pano/eval)")
     e.add_argument("--workers", type=int, help="worker processes (default: every core)")
-    e.add_argument("--seed", type=int, default=0, help="seed of the episodes (and the random "
-                                                       "agent)")
+    e.add_argument("--seed", type=int, default=0, help="seed of the episodes (and of the random "
+                                                       "agent's and --unstick-turns' draws)")
     e.add_argument("--renderer", default="auto", help="auto, tiny or egl")
     e.add_argument("--overwrite", action="store_true",
                    help="replace a results folder that holds another run")

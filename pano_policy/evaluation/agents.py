@@ -37,7 +37,8 @@ class AgentSpec:
     """The ``pano_nav`` ablation the navigator drives with (``--policy-variant``; None: 5h8g,
     or 5h8g-done for the policy-done variant)."""
     seed: int = 0
-    """Seed of the agent's own random choices (the random agent's)."""
+    """Seed of the agent's own random choices (the random agent's; the navigator's
+    ``unstick_turns`` draws)."""
     config: tuple[tuple[str, float], ...] = ()
     """Overrides of the agent's own config fields (the navigator's thresholds), as
     (name, value) pairs; they name the results folder too."""
