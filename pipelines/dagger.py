@@ -71,6 +71,11 @@ def navigator_config(args: argparse.Namespace) -> tuple:
     return (("unstick_turns", args.unstick_turns),) if args.unstick_turns else ()
 
 
+def flags(config: tuple) -> list[str]:
+    """The ``pano-policy eval`` flags that give the navigator ``config``'s overrides."""
+    return [f"--{name.replace('_', '-')}={value:g}" for name, value in config]
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--env", required=True)
@@ -114,7 +119,7 @@ def main(argv: list[str] | None = None) -> int:
     # overrides of the navigator's defaults name the results folders (AgentSpec.tag), in the
     # order pano-policy eval puts them
     nav = navigator_config(args)
-    evals += [f"--unstick-turns={args.unstick_turns}"] if args.unstick_turns else []
+    evals += flags(nav)
     policy(["train", "--model", "all", *common, "--preset", args.preset, "--out",
             str(args.models), *quiet], log)
     test_file = EvalRequest(env, args.data, out=args.evals, episodes=args.episodes,
@@ -128,13 +133,12 @@ def main(argv: list[str] | None = None) -> int:
     world, visits = WorldArgs(args.data, env).open(), []
     stop = (() if args.stop_radius == NavigatorConfig.loc_radius
             else (("loc_radius", args.stop_radius),))
-    stop_flags = [f"--loc-radius={v:g}" for _, v in stop]
     for r in range(1, args.rounds + 1):
         here, before = out / f"round-{r}", rows[r - 1]["models"]
         rollouts = here / "rollouts"
         policy(["eval", *common, "--models", str(before), "--out", str(rollouts), "--goals",
                 "train", "--episodes", str(args.rollouts), "--seed", str(r), "--variant",
-                "loc", *stop_flags, *evals, *quiet], log)
+                "loc", *flags(stop), *evals, *quiet], log)
         print(f"== round {r}: label, render and embed the visits", file=sys.stderr, flush=True)
         visits.append(here / "visits")
         episode_file = EvalRequest(env, args.data, out=rollouts, episodes=args.rollouts,
