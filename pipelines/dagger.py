@@ -10,8 +10,9 @@ A round ``r`` (under ``<out>/round-<r>/``):
 
 1. ``rollouts/``: ``pano-policy eval --goals train --variant loc`` with the previous round's
    policy (round 1: the models under ``--models``), ``--rollouts`` episodes of seed ``r``,
-   each ended by LOC within ``--stop-radius`` of its goal (default 0.5 m, the success
-   radius; a smaller one keeps the policy driving, and labelled, closer in).
+   each ended by LOC within ``--stop-radius`` of its goal (default 0.2 m,
+   ``dagger.STOP_RADIUS``: inside the 0.5 m success radius, so the policy drives, and is
+   labelled, closer in).
    ``--unstick-turns N`` gives the navigator of the rollouts and of every evaluation (round
    0's included) ``pano-policy eval --unstick-turns N``.
 2. ``visits/``: each pose where the policy chose an action, labelled by the expert, its frame
@@ -83,9 +84,10 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--rollouts", type=int, default=1400,
                    help="policy rollouts per round (default 1,400: the default datasets' "
                         "trajectory count)")
-    p.add_argument("--stop-radius", type=float, default=NavigatorConfig.loc_radius,
+    p.add_argument("--stop-radius", type=float, default=dagger.STOP_RADIUS,
                    help="metres: the rollouts end within this distance of their goal "
-                        "(default 0.5, the success radius)")
+                        f"(default {dagger.STOP_RADIUS:g}; the success radius is "
+                        f"{NavigatorConfig.loc_radius:g})")
     p.add_argument("--unstick-turns", type=int, default=0,
                    help="the navigator's --unstick-turns in the rollouts and every evaluation "
                         "(default 0: argmax throughout)")

@@ -89,10 +89,12 @@ def test_a_dagger_round_trains_on_the_visits_and_is_evaluated_beside_round_0(tin
     assert trained["command"].startswith("python pipelines/dagger.py --env house2 --preset tiny")
     report = (tmp_path / "out" / "dagger.md").read_text()
     for row in ("| round 0, loc |", "| round 0, no-loc |", "| round 1, loc |",
-                "| round 1, no-loc |", "python pipelines/dagger.py --env house2 --preset tiny"):
+                "| round 1, no-loc |", "python pipelines/dagger.py --env house2 --preset tiny",
+                "done within 0.2 m of the goal"):
         assert row in report
-    # labelling on two processes gives the labels the pipeline's one process did
-    rollouts = round1 / "rollouts" / "house2" / "navigator-loc"
+    # the rollouts stopped at dagger.STOP_RADIUS (0.2 m); labelling on two processes gives
+    # the labels the pipeline's one process did
+    rollouts = round1 / "rollouts" / "house2" / "navigator-loc-loc-radius0.2"
     episodes = EpisodeSet.load(rollouts.parent / "episodes-train-2-seed1-limit25.json.gz")
     with np.load(round1 / "visits" / "visits.npz") as stored:
         labels = stored["labels"]
@@ -115,23 +117,23 @@ def test_a_dagger_round_trains_on_the_visits_and_is_evaluated_beside_round_0(tin
     # the starting models are untouched: round 1 trained into its own folder
     assert "dagger" not in json.loads((models / "pano" / "house2-pano_nav" / "training.json")
                                       .read_text())
-    # rollouts ended closer in, by a navigator that breaks its turns in place: their own
-    # folder, the visits collected again from them and the policy trained again on those; the
-    # evaluations in folders of their own too
-    closer = _dagger(data, models, tmp_path, "--stop-radius", "0.2", "--unstick-turns", "5")
-    assert closer.returncode == 0, closer.stderr[-3000:]
-    run = round1 / "rollouts" / "house2" / "navigator-loc-loc-radius0.2-unstick-turns5"
+    # rollouts ended at the success radius, by a navigator that breaks its turns in place:
+    # their own folder, the visits collected again from them and the policy trained again on
+    # those; the evaluations in folders of their own too
+    wider = _dagger(data, models, tmp_path, "--stop-radius", "0.5", "--unstick-turns", "5")
+    assert wider.returncode == 0, wider.stderr[-3000:]
+    run = round1 / "rollouts" / "house2" / "navigator-loc-unstick-turns5"
     assert json.loads((run / "run.json").read_text())["agent"]["config"] == [
-        ["loc_radius", 0.2], ["unstick_turns", 5]]
+        ["unstick_turns", 5]]
     assert (round1 / "eval" / "house2" / "navigator-no-loc-unstick-turns5" / "results.json"
             ).is_file()
-    assert "collecting again" in closer.stderr
+    assert "collecting again" in wider.stderr
     again_meta = json.loads((round1 / "visits" / "meta.json").read_text())
     assert again_meta["records_sha256"] != meta["records_sha256"]
     retrained = json.loads((round1 / "models" / "pano" / "house2-pano_nav" / "training.json")
                            .read_text())
     assert retrained["dagger"] == [again_meta]
-    assert "done within 0.2 m of the goal" in (tmp_path / "out" / "dagger.md").read_text()
+    assert "done within 0.5 m of the goal" in (tmp_path / "out" / "dagger.md").read_text()
 
 
 @pytest.mark.parametrize("bad, says", [(["--rounds", "0"], "at least 1"),

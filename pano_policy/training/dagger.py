@@ -41,6 +41,10 @@ from pano_policy.training.samples import STOP, Examples, history_rows
 
 VISITS, EMBEDDINGS, META = "visits.npz", "embeddings.npy", "meta.json"
 RENDER_BATCH = 256  # frames rendered, then encoded, at a time
+STOP_RADIUS = 0.2
+"""Metres: the rollouts' LOC stop. Within 0.2 m rather than the 0.5 m success radius, so the
+policy is labelled in the last half metre too, where the no-LOC robot checks: on house1 one
+round gave no-LOC 0.637 against 0.573 at 0.5 m, half the collisions (docs/results.md)."""
 POLICY = PHASE_CODES["policy"]
 
 
