@@ -47,7 +47,6 @@ def cmd_eval(args: argparse.Namespace) -> int:
                      policy_variant=args.policy_variant, seed=args.seed,
                      config=tuple((k, v) for k, v in (("check_trigger", args.check_trigger),
                                                       ("check_accept", args.check_accept),
-                                                      ("check_delay", args.check_delay),
                                                       ("loc_radius", args.loc_radius),
                                                       ("unstick_turns", args.unstick_turns))
                                   if v is not None))
@@ -133,9 +132,6 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--check-accept", type=float,
                    help="navigator: mean P(at goal) over the check that says done (default "
                         "0.9, the paper's)")
-    e.add_argument("--check-delay", type=int,
-                   help="navigator: policy actions taken after the trigger before the check "
-                        "starts (default 0, the paper's: at once)")
     e.add_argument("--loc-radius", type=float,
                    help="navigator, loc: metres from the goal within which it says done "
                         "(default 0.5, the success radius)")

@@ -238,16 +238,6 @@ def test_the_360_check_says_done_when_its_mean_is_over_the_threshold(world):
     assert len(actions) == 3 + 36 + 1
 
 
-def test_a_delayed_check_starts_after_that_many_policy_actions(world):
-    # the trigger fires at the 4th policy step; with check_delay 3 the policy acts on it and
-    # twice more (the checker is not asked meanwhile), then the check's 36 readings say done
-    checker = _Checker([0.5, 0.5, 0.5, 0.995] + [0.95] * 36, rest=0.0)
-    actions, phases, nav = _navigate(world, checker, align=False, check_delay=3)
-    assert phases.index("check") == 6 and phases.count("check") == 36 and nav.checks == 1
-    assert actions[:6] == [Action.LEFT] * 6 and actions[-1] == Action.STOP
-    assert len(actions) == 6 + 36 + 1
-
-
 def test_a_failed_check_resumes_the_policy_and_waits_before_the_next(world):
     # the check's readings average 0.5: resume; the trigger stays high, but a new check waits
     # for the cooldown's 10 policy actions
@@ -366,8 +356,6 @@ def test_bad_input_is_one_line_before_any_work(tiny_models, tmp_path, capsys):
                    "--loc-radius must be a positive")
     one_line_error(capsys, [*base, "--unstick-turns", "-1", "--models", str(models)],
                    "--unstick-turns must be a whole number")
-    one_line_error(capsys, [*base, "--check-delay", "-2", "--models", str(models)],
-                   "--check-delay must be a whole number of actions")
     one_line_error(capsys, [*base, "--agent", "expert", "--check-accept", "0.5"],
                    "takes no config overrides")
     one_line_error(capsys, [*base, "--env", "house1"], "house1-panoramas")

@@ -7,9 +7,7 @@ same autoencoder, which loading checks), then:
   ``check_trigger`` (0.99), the robot turns a full circle in 10° steps, calling the checker
   after each turn, and decides ``done`` if the mean is over ``check_accept`` (0.9); otherwise
   it resumes the policy (and starts no new check for ``check_cooldown`` policy actions). The
-  check's frames do not enter the policy's history. With ``check_delay`` the check starts
-  that many policy actions after the trigger instead (pano's; 0, the paper's, by default):
-  the trigger fires on the approach, and a done there can be just outside the success radius.
+  check's frames do not enter the policy's history.
 - **loc**: ``done`` when the true position is within ``loc_radius`` (0.5 m) of the goal: the
   paper's LOC, a goal checker without errors; the policy still never sees a position.
 - **policy-done**: the policy's own 4th output (the 5h8g-done model) says ``done``.
@@ -52,10 +50,6 @@ class NavigatorConfig:
     """P(at goal) over which a 360° check starts (no-loc)."""
     check_accept: float = 0.9
     """Mean P(at goal) over the check's turns over which the robot says done."""
-    check_delay: int = 0
-    """Policy actions taken after P(at goal) passes ``check_trigger`` before the 360° check
-    starts (pano's, not the paper's; 0: at once): each forward action brings a robot that is
-    driving at the goal 0.1 m closer before it checks."""
     check_cooldown: int = 10
     """Policy actions after a failed check before another may start (pano's: without it the
     robot would check again on the spot until the step limit)."""
@@ -77,13 +71,11 @@ class NavigatorConfig:
         if not isinstance(self.loc_radius, (int, float)) or not self.loc_radius > 0:
             raise PanoError(f"--loc-radius must be a positive number of metres, got "
                             f"{self.loc_radius!r}")
-        for name, what in (("unstick_turns", "turns"), ("check_delay", "actions")):
-            value = getattr(self, name)
-            if (isinstance(value, bool) or not isinstance(value, (int, float))
-                    or value != int(value) or value < 0):
-                raise PanoError(f"--{name.replace('_', '-')} must be a whole number of {what} "
-                                f">= 0 (0: {'never' if what == 'turns' else 'none'}), got "
-                                f"{value!r}")
+        turns = self.unstick_turns
+        if (isinstance(turns, bool) or not isinstance(turns, (int, float)) or turns != int(turns)
+                or turns < 0):
+            raise PanoError(f"--unstick-turns must be a whole number of turns >= 0 (0: never), "
+                            f"got {self.unstick_turns!r}")
 
     @classmethod
     def from_overrides(cls, overrides: tuple[tuple[str, float], ...]) -> NavigatorConfig:
@@ -177,7 +169,6 @@ class Navigator(Agent):
         self.probabilities: list[float] = []
         self.check_means: list[float] = []  # each 360° check's mean P(at goal), for the record
         self.cooldown = 0
-        self.approach: int | None = None  # policy actions left before a triggered check
         self.turns = 0  # the policy's turns in place since it last drove forward
         self.rng = np.random.default_rng([self.spec.seed, STREAM, int(info["episode_id"])])
 
@@ -218,16 +209,10 @@ class Navigator(Agent):
             return self.finish(current)
         if self.variant == "policy-done" and action == Action.STOP:
             return self.finish(current)
-        if self.variant == "no-loc":
-            if (self.approach is None and may_check
-                    and self.p_goal(current) > self.config.check_trigger):
-                self.approach = int(self.config.check_delay)
-            if self.approach == 0:
-                self.approach = None
-                self.phase, self.checks = "check", self.checks + 1
-                return int(Action.LEFT)
-            if self.approach is not None:
-                self.approach -= 1
+        if (self.variant == "no-loc" and may_check
+                and self.p_goal(current) > self.config.check_trigger):
+            self.phase, self.checks = "check", self.checks + 1
+            return int(Action.LEFT)
         self.turns = self.turns + 1 if action in (Action.LEFT, Action.RIGHT) else 0
         return int(action)
 
