@@ -64,3 +64,19 @@ def wait_mid_shard(proc: subprocess.Popen, staging: Path, seconds: float = 180) 
             pytest.fail(f"the build ended before it could be interrupted: {proc.stderr.read()}")
         time.sleep(0.02)
     pytest.fail(f"no shard finished in {seconds:.0f} s")
+
+
+def children(pid: int) -> list[int]:
+    """The processes ``pid`` started that are alive (a zombie, dead but not reaped, is not)."""
+    kids = [int(k) for task in Path(f"/proc/{pid}/task").iterdir()
+            for k in (task / "children").read_text().split()]
+    return [k for k in kids if alive(k)]
+
+
+def alive(pid: int) -> bool:
+    """Whether process ``pid`` runs (not gone, not a zombie)."""
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except (OSError, IndexError):
+        return False
+    return state != "Z"

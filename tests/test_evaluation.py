@@ -7,11 +7,15 @@ import gzip
 import json
 import math
 import shutil
+import subprocess
+import sys
+import time
 from dataclasses import replace
 
 import numpy as np
 import pytest
 import torch
+from helpers import alive, children
 from helpers import one_line_error as _one_line_error
 
 from pano_dataset.errors import PanoError
@@ -325,6 +329,30 @@ def test_a_stopped_run_resumes_with_its_finished_episodes(tiny_build, tmp_path):
     assert _eval(data, tmp_path, "--agent", "random", "--episodes", "6") == 0
     resumed = json.loads((run / "results.json").read_text())
     assert resumed["throughput"]["episodes"] == 3 and resumed["summary"] == whole
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="PR_SET_PDEATHSIG is Linux's")
+def test_a_killed_evaluation_leaves_no_worker_behind(tiny_build, tmp_path):
+    # an orphaned pool worker would wait for work forever on its memory (a GB with a model)
+    data = tiny_build["panoramas"].parent
+    proc = subprocess.Popen(
+        [sys.executable, "-c", "import sys; from pano_policy.cli import main; "
+         "sys.exit(main(sys.argv[1:]))", "eval", "--env", "house2", "--data", str(data),
+         "--out", str(tmp_path), "--no-progress", "--workers", "2", "--agent", "random",
+         "--episodes", "30"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    records = tmp_path / "house2" / "random" / "episodes.jsonl"
+    deadline = time.monotonic() + 120
+    while not (records.is_file() and records.stat().st_size):  # the workers are at work
+        assert proc.poll() is None and time.monotonic() < deadline
+        time.sleep(0.05)
+    workers = children(proc.pid)
+    assert len(workers) >= 2
+    proc.kill()
+    proc.wait()
+    deadline = time.monotonic() + 30
+    while any(alive(k) for k in workers) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert not [k for k in workers if alive(k)]
 
 
 def test_the_navigator_runs_with_trained_models(tiny_models, tmp_path):

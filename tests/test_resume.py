@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 from helpers import RESUMABLE_BUILD as ARGS
-from helpers import start_build, wait_mid_shard
+from helpers import children, start_build, wait_mid_shard
 
 from pano_dataset.build.kinds import KINDS
 from pano_dataset.build.run import _interrupts
@@ -29,13 +29,6 @@ def reference(resumable_reference) -> Path:
     return resumable_reference
 
 
-def _children(pid: int) -> list[int]:
-    kids = []
-    for task in Path(f"/proc/{pid}/task").iterdir():
-        kids += [int(k) for k in (task / "children").read_text().split()]
-    return kids
-
-
 @pytest.mark.parametrize("how", ["kill a worker", "ctrl-c", "kill the build"])
 def test_an_interrupted_build_resumes_and_equals_an_uninterrupted_one(tmp_path, reference,
                                                                       capsys, how):
@@ -43,7 +36,7 @@ def test_an_interrupted_build_resumes_and_equals_an_uninterrupted_one(tmp_path, 
     staging = tmp_path / ".house2-trajectories.partial"
     wait_mid_shard(proc, staging)
     if how == "kill a worker":
-        os.kill(_children(proc.pid)[0], signal.SIGKILL)
+        os.kill(children(proc.pid)[0], signal.SIGKILL)
     else:
         proc.send_signal(signal.SIGINT if how == "ctrl-c" else signal.SIGKILL)
     _, err = proc.communicate(timeout=60)

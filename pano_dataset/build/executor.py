@@ -58,15 +58,24 @@ class Executor(Protocol):
 _PR_SET_PDEATHSIG = 1
 
 
+def die_with_parent() -> None:
+    """In a pool's worker process: die with the process that started it, however that one
+    dies (killed too, on Linux). An orphan would go on writing into a folder the next run is
+    cleaning, or sit on its memory waiting for work that never comes. A no-op in a main
+    process, so an initializer that also runs in-process can call it."""
+    parent = mp.parent_process()
+    if parent is None or not sys.platform.startswith("linux"):
+        return
+    ctypes.CDLL(None).prctl(_PR_SET_PDEATHSIG, signal.SIGKILL)
+    if os.getppid() != parent.pid:  # the parent died before prctl took effect
+        os._exit(1)
+
+
 def _init_worker() -> None:
     """Workers leave Ctrl-C to the main process (which stops them), die with it however it
-    dies (an orphan would go on writing into a folder the next run is cleaning), and give way
-    to it: it hands out the work."""
+    dies, and give way to it: it hands out the work."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-    if sys.platform.startswith("linux"):
-        ctypes.CDLL(None).prctl(_PR_SET_PDEATHSIG, signal.SIGKILL)
-        if os.getppid() == 1:  # the parent died before prctl took effect
-            os._exit(1)
+    die_with_parent()
     os.nice(5)
 
 

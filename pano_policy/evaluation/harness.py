@@ -18,6 +18,7 @@ from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
+from pano_dataset.build.executor import die_with_parent
 from pano_dataset.errors import PanoError
 from pano_dataset.hashing import file_sha256, json_sha256
 from pano_dataset.sim.pose import wrap_angle
@@ -109,6 +110,8 @@ _worker: dict = {}
 
 def _init_worker(world_args: WorldArgs, episodes: Path, spec: AgentSpec, threads: int) -> None:
     import torch
+
+    die_with_parent()  # a stopped evaluation leaves no worker behind
 
     torch.set_num_threads(threads)
     world = world_args.open()

@@ -29,6 +29,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from pano_dataset.build.executor import die_with_parent
 from pano_dataset.errors import PanoError
 from pano_dataset.expert.trajectories import NO_LABEL, expert_actions
 from pano_dataset.hashing import file_sha256
@@ -83,6 +84,7 @@ _labeller: dict = {}  # a labelling worker's map, robot and planner settings
 
 
 def _init_labeller(navmap, robot, planner) -> None:
+    die_with_parent()
     _labeller.update(navmap=navmap, robot=robot, planner=planner)
 
 
