@@ -338,9 +338,9 @@ def test_a_killed_evaluation_leaves_no_worker_behind(tiny_build, tmp_path):
     proc = subprocess.Popen(
         [sys.executable, "-c", "import sys; from pano_policy.cli import main; "
          "sys.exit(main(sys.argv[1:]))", "eval", "--env", "house2", "--data", str(data),
-         "--out", str(tmp_path), "--no-progress", "--workers", "2", "--agent", "random",
+         "--out", str(tmp_path), "--no-progress", "--workers", "2", "--agent", "expert",
          "--episodes", "30"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    records = tmp_path / "house2" / "random" / "episodes.jsonl"
+    records = tmp_path / "house2" / "expert" / "episodes.jsonl"  # ~100 actions an episode
     deadline = time.monotonic() + 120
     while not (records.is_file() and records.stat().st_size):  # the workers are at work
         assert proc.poll() is None and time.monotonic() < deadline
