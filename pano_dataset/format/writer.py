@@ -203,9 +203,11 @@ class DataFile:
         from ..hashing import file_sha256
 
         self._writer.close()
+        # hashed under its .partial name: a kill while hashing leaves nothing that looks done
+        entry = {"path": self.rel, "size": self.partial.stat().st_size,
+                 "sha256": file_sha256(self.partial), "values_sha256": self._values.hexdigest()}
         os.replace(self.partial, self.path)
-        return {"path": self.rel, "size": self.path.stat().st_size,
-                "sha256": file_sha256(self.path), "values_sha256": self._values.hexdigest()}
+        return entry
 
     def abort(self) -> None:
         self._writer.close()
