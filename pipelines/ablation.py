@@ -65,7 +65,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--evals", type=Path, default=eval_home())
     p.add_argument("--out", type=Path, default=Path("ablation"), help="report folder")
     args = p.parse_args(argv)
-    lines, results = [], {}
+    lines, results, accuracy = [], {}, {}
     for row, cmd in commands(args, args.policies):
         print(f"== {row or 'autoencoder'}: pano-policy {shlex.join(cmd)}", file=sys.stderr,
               flush=True)
@@ -78,14 +78,18 @@ def main(argv: list[str] | None = None) -> int:
                          policy_variant=None if row in (DEFAULT_POLICY, DONE_POLICY) else row)
         folder = args.evals / args.env / spec.tag()
         results[row] = json.loads((folder / "results.json").read_text())
+        metrics = Path(results[row]["models"]["policy"]["folder"]) / "metrics.json"
+        accuracy[row] = json.loads(metrics.read_text())["test"]["test_accuracy"]
     text = [f"# Ablation, {args.env}, preset {args.preset}\n",
             "Each policy with the LOC goal check (done within 0.5 m of the true goal), as the "
             "paper ran its ablation; 5h8g-done decides done with its own output (no goal "
-            "checker). 95 % intervals bootstrapped by goal.\n",
-            ablation_table(results), "## Commands\n", "```", *lines, "```"]
+            "checker). The policy's accuracy is its actions' on its test split "
+            "(`metrics.json`; four classes for 5h8g-done). 95 % intervals bootstrapped by "
+            "goal.\n",
+            ablation_table(results, accuracy), "## Commands\n", "```", *lines, "```"]
     write_text(args.out / "ablation.md", "\n".join(text) + "\n")
-    write_text(args.out / "ablation.json", json.dumps({"results": results, "commands": lines},
-                                                      indent=2, default=str))
+    report = {"results": results, "accuracy": accuracy, "commands": lines}
+    write_text(args.out / "ablation.json", json.dumps(report, indent=2, default=str))
     print(f"report: {args.out / 'ablation.md'}", file=sys.stderr)
     return 0
 

@@ -54,6 +54,9 @@ def test_the_ablation_trains_and_evaluates_each_row(tiny_models, tmp_path):
                 "| 5h8g-done (navigator-policy-done) |"):
         assert row in table
     assert "0.8847" in table and "not SPL as the paper defines it" in table
+    report = json.loads((tmp_path / "out" / "ablation.json").read_text())
+    assert set(report["accuracy"]) == {"1h1g", "5h8g", "5h8g-done"}
+    assert all(0 <= a <= 1 for a in report["accuracy"].values())
 
 
 def test_the_comparison_table_has_the_papers_rows_ours_and_what_is_not_trained(tiny_models,

@@ -210,19 +210,24 @@ ABLATION_NOTE = ("The paper's ablation column headed \"SPL\" holds values over 1
                  "heading, and pano's SPL columns are SPL as defined.")
 
 
-def ablation_table(results: dict[str, dict]) -> str:
+def ablation_table(results: dict[str, dict], accuracy: dict[str, float]) -> str:
     """The paper's ablation table: a row per policy variant (``results``: variant -> a
-    ``results.json``) with success, SPL, OOR, actions and timeouts beside the paper's row."""
+    ``results.json``) with the policy's action accuracy on its test split (``accuracy``:
+    variant -> its ``metrics.json``'s), success, SPL, OOR, actions, timeouts and collisions
+    beside the paper's row."""
     from pano_policy.evaluation.paper import ABLATION
 
-    cols = ["success", "spl", "spl_expert", "oor_expert", "steps", "timeout_rate"]
-    lines = ["| model | " + " | ".join(MEASURES[m].label for m in cols)
+    cols = ["success", "spl", "spl_expert", "oor_expert", "steps", "timeout_rate",
+            "collision_rate"]
+    lines = ["| model | policy accuracy (test) | " + " | ".join(MEASURES[m].label for m in cols)
              + " | paper Success | paper \"SPL\" column | paper actions | paper timeouts |",
-             "|---" * (len(cols) + 5) + "|"]
+             "|---" * (len(cols) + 6) + "|"]
     for variant, result in results.items():
         paper = ABLATION.get(variant)
         theirs = [f"{v:g}" for v in paper] if paper else ["—"] * 4
+        acc = accuracy.get(variant)
         lines.append(f"| {variant} ({result['agent_tag']}) | "
+                     + ("—" if acc is None else f"{acc:.3f}") + " | "
                      + " | ".join(cell(result["summary"].get(m)) for m in cols) + " | "
                      + " | ".join(theirs) + " |")
     return "\n".join(lines) + "\n\n" + ABLATION_NOTE + "\n"
