@@ -73,14 +73,13 @@ def write_shard(config: BuildConfig, shard: Shard, staging: Path, features: dict
         raise
     # every file is hashed under its .partial name first, then all are renamed and the record
     # written: a kill leaves an unlisted file with its final name only in that short last step
-    files = {}
-    for path in raw_files:
-        partial = path.with_name(path.name + ".partial")
-        files[path.relative_to(staging).as_posix()] = {"size": partial.stat().st_size,
-                                                       "sha256": file_sha256(partial)}
+    partials = {path: path.with_name(path.name + ".partial") for path in raw_files}
+    files = {path.relative_to(staging).as_posix(): {"size": partial.stat().st_size,
+                                                    "sha256": file_sha256(partial)}
+             for path, partial in partials.items()}
     files = {data.rel: data.close(), **files}
-    for path in raw_files:
-        os.replace(path.with_name(path.name + ".partial"), path)
+    for path, partial in partials.items():
+        os.replace(partial, path)
     record = {"shard": shard.to_dict(), "episodes": records, "rows": rows, "files": files,
               "rejections": dict(rejections), "seconds": time.perf_counter() - t0,
               "node": socket.gethostname()}
