@@ -17,6 +17,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from .. import __version__
+from ..atomic import partial_path
 from ..format.features import FRAME_NS, RGB, frame, png_bytes
 from ..format.rawlog import RawLogWriter
 from ..format.writer import DataFile
@@ -73,7 +74,7 @@ def write_shard(config: BuildConfig, shard: Shard, staging: Path, features: dict
         raise
     # every file is hashed under its .partial name first, then all are renamed and the record
     # written: a kill leaves an unlisted file with its final name only in that short last step
-    partials = {path: path.with_name(path.name + ".partial") for path in raw_files}
+    partials = {path: partial_path(path) for path in raw_files}
     files = {path.relative_to(staging).as_posix(): {"size": partial.stat().st_size,
                                                     "sha256": file_sha256(partial)}
              for path, partial in partials.items()}

@@ -12,9 +12,10 @@ needs to write the metadata (episode stats, rows, file sizes and hashes).
 from __future__ import annotations
 
 import json
-import os
 from dataclasses import dataclass
 from pathlib import Path
+
+from ..atomic import atomic_write_text
 
 EPISODES_PER_SHARD = 10  # shards of still views: <= 10 x 100 frames, one raw log file
 RECORDS = "pano/shards"
@@ -69,11 +70,7 @@ def record_path(staging: Path, number: int) -> Path:
 
 
 def write_record(staging: Path, shard: Shard, record: dict) -> None:
-    path = record_path(staging, shard.number)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".partial")
-    tmp.write_text(json.dumps(record))
-    os.replace(tmp, path)
+    atomic_write_text(record_path(staging, shard.number), json.dumps(record))
 
 
 def finished_shards(staging: Path) -> dict[int, dict]:

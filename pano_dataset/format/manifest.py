@@ -19,6 +19,7 @@ if TYPE_CHECKING:  # annotations only: reading a manifest needs neither
     from ..scenes.spec import Scene
     from ..sim.navmap import NavMap
 
+from ..atomic import atomic_write_text
 from ..hashing import file_sha256, parquet_values_sha256
 
 MANIFEST = "pano/manifest.json"
@@ -103,10 +104,7 @@ def write_manifest(root: Path, manifest: dict, known: dict[str, dict] | None = N
     removed before the root is published) and the content hash, written last."""
     manifest = {**manifest, "files": file_hashes(root, known, skip),
                 "content_sha256": content_sha256(root, known)}
-    path = root / MANIFEST
-    tmp = path.with_suffix(".json.partial")
-    tmp.write_text(json.dumps(manifest, indent=2, sort_keys=True))
-    tmp.replace(path)
+    atomic_write_text(root / MANIFEST, json.dumps(manifest, indent=2, sort_keys=True))
 
 
 def read_manifest(root: Path) -> dict | None:

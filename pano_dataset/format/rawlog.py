@@ -17,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..atomic import partial_path
 from ..expert.pairs import PAIR_KINDS
 from ..sim.actions import ACTION_NAMES
 from ..sim.pose import Pose2D
@@ -79,7 +80,7 @@ class RawLogWriter:
         from mcap.writer import CompressionType, Writer
 
         self.path = Path(path)
-        self.partial = self.path.with_name(self.path.name + ".partial")
+        self.partial = partial_path(self.path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self._file = open(self.partial, "wb")  # noqa: SIM115 - closed in close()
         self._writer = Writer(self._file, compression=CompressionType.ZSTD)

@@ -25,6 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..atomic import partial_path
 from .features import FPS, TASK, encode_image, is_depth_map
 
 CHUNK_FILES = 1000  # lerobot's chunks_size: files per data/chunk-CCC folder
@@ -133,7 +134,7 @@ class DataFile:
         self.rel = data_file(number)
         self.number = number
         self.path = self.root / self.rel
-        self.partial = self.path.with_name(self.path.name + ".partial")
+        self.partial = partial_path(self.path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self.features = lerobot_features(features)
         self.schema = get_hf_features_from_features(self.features).arrow_schema

@@ -28,9 +28,10 @@ from pathlib import Path
 
 import numpy as np
 
+from ..atomic import atomic_write
 from ..errors import PanoError
 from ..hashing import files_sha256, json_sha256
-from .mesh import atomic_write, write_png
+from .mesh import write_png
 from .sources import ImportOptions, cache_folder, caught, check_file, debug
 from .spec import LOCAL, Occupancy, Rect
 

@@ -8,12 +8,11 @@ their textures. Files are written under a cache folder keyed by the scene hash, 
 from __future__ import annotations
 
 import math
-import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
+from ..atomic import atomic_write
 from ..paths import cache_dir
 from .spec import Scene
 from .textures import build_atlas
@@ -71,22 +70,6 @@ def scene_mesh(scene: Scene, rects: np.ndarray) -> tuple[np.ndarray, ...]:
                     tris += [(base, base + 1, base + 2), (base, base + 2, base + 3)]
     return (np.array(verts, np.float64).reshape(-1, 3), np.array(uvs, np.float64).reshape(-1, 2),
             np.array(normals, np.int64), np.array(tris, np.int64).reshape(-1, 3))
-
-
-def atomic_write(path: Path, write) -> None:
-    """Write ``path`` through ``write(tmp_name)`` and a rename, so it is whole or absent; with
-    the permissions a plain ``open`` gives (``mkstemp`` makes its file owner-only)."""
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name + ".", suffix=".partial")
-    os.close(fd)
-    try:
-        write(tmp)
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
 
 
 def write_png(path: Path, rgb: np.ndarray) -> None:

@@ -28,11 +28,11 @@ from pathlib import Path
 
 import numpy as np
 
+from pano_dataset.atomic import atomic_write
 from pano_dataset.errors import PanoError
 from pano_dataset.expert.goals import Goal
 from pano_dataset.expert.planner import PLANNER, PlannerParams
 from pano_dataset.expert.trajectories import ExpertError, expert_trajectories
-from pano_dataset.scenes.mesh import atomic_write
 from pano_dataset.sim.navmap import NavMap
 from pano_dataset.sim.pose import Pose2D, wrap_angle
 from pano_dataset.sim.robot import RobotConfig

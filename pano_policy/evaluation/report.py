@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-from pano_dataset.scenes.mesh import atomic_write
+from pano_dataset.atomic import atomic_write
 from pano_policy.evaluation.metrics import MEASURES
 from pano_policy.evaluation.paper import RESULTS as PAPER
 from pano_policy.training.figures import _plt, _save

@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from pano_dataset.atomic import partial_path
 from pano_dataset.errors import PanoError
 from pano_dataset.hashing import json_sha256
 from pano_dataset.paths import cache_dir
@@ -80,7 +81,7 @@ def _encode_into(source: Source, encoder: Encoder, autoencoder_sha256: str, fold
                  progress: bool) -> None:
     from tqdm import tqdm
 
-    tmp = folder.with_name(folder.name + ".partial")
+    tmp = partial_path(folder)
     shutil.rmtree(tmp, ignore_errors=True)
     tmp.mkdir(parents=True)
     out = np.lib.format.open_memmap(tmp / "embeddings.npy", "w+", DTYPE,

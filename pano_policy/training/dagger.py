@@ -29,6 +29,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from pano_dataset.atomic import partial_path
 from pano_dataset.build.executor import die_with_parent
 from pano_dataset.errors import PanoError
 from pano_dataset.expert.trajectories import NO_LABEL, expert_actions
@@ -178,7 +179,7 @@ def collect(folder: Path, rollouts: Path, episode_file: Path, world, autoencoder
     world.check_episodes(episodes)
     arrays = label_visits(world, episodes, records, workers, progress)
     embeddings = embed_poses(world, autoencoder.encoder, arrays["poses"], progress)
-    tmp = folder.with_name(folder.name + ".partial")
+    tmp = partial_path(folder)
     shutil.rmtree(tmp, ignore_errors=True)
     tmp.mkdir(parents=True)
     np.savez(tmp / VISITS, **arrays)

@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 import pyarrow.parquet as pq
 
+from pano_dataset.atomic import partial_path
 from pano_dataset.errors import PanoError
 from pano_dataset.format.manifest import EPISODES, read_manifest
 from pano_dataset.paths import cache_dir
@@ -146,7 +147,7 @@ def decoded(source: Source, progress: bool = True) -> Frames:
 def _decode_into(source: Source, folder: Path, progress: bool) -> None:
     from tqdm import tqdm
 
-    tmp = folder.with_name(folder.name + ".partial")
+    tmp = partial_path(folder)
     shutil.rmtree(tmp, ignore_errors=True)
     tmp.mkdir(parents=True)
     n, r = source.frames, source.resolution

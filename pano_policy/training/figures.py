@@ -2,7 +2,7 @@
 as in the paper) and a policy's confusion matrix.
 
 matplotlib (Agg) is imported when a figure is drawn, so importing this module costs nothing.
-Each function writes one PNG atomically (to ``<path>.partial.png``, then renamed), so a killed
+Each function writes one PNG atomically (``pano_dataset.atomic``), so a killed
 run never leaves a half-written figure under the final name, and returns its path.
 """
 
@@ -13,6 +13,8 @@ from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
+
+from pano_dataset.atomic import atomic_write
 
 ROWS = ("original RGB", "reconstructed RGB", "original depth", "reconstructed depth")
 
@@ -29,14 +31,10 @@ def _plt():
 def _save(fig, path: str | os.PathLike) -> Path:
     """Write ``fig`` as a PNG at ``path`` through a temporary file, and close it."""
     path = Path(path)
-    partial = path.with_name(path.name + ".partial.png")
-    path.parent.mkdir(parents=True, exist_ok=True)
     try:
-        fig.savefig(partial, format="png")
-        os.replace(partial, path)
+        atomic_write(path, lambda tmp: fig.savefig(tmp, format="png"))
     finally:
         _plt().close(fig)
-        partial.unlink(missing_ok=True)
     return path
 
 

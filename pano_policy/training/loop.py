@@ -27,6 +27,8 @@ from accelerate.utils import broadcast_object_list, send_to_device
 from safetensors.torch import load_file, save_file
 from torch import nn
 
+from pano_dataset.atomic import is_partial, partial_path
+
 CHECKPOINT = "epoch-{:04d}"
 BEST = "best.safetensors"
 
@@ -62,7 +64,7 @@ def batches(indices: np.ndarray, batch_size: int, rng: np.random.Generator, worl
 
 
 def _last_checkpoint(work: Path) -> Path | None:
-    done = sorted(p for p in work.glob("epoch-*") if p.is_dir() and not p.name.endswith(".partial"))
+    done = sorted(p for p in work.glob("epoch-*") if p.is_dir() and not is_partial(p))
     return done[-1] if done else None
 
 
@@ -157,11 +159,11 @@ class Trainer:
         process's ``.partial`` folder, which the main process then completes and renames."""
         main = self.acc.is_main_process
         final = self.work / CHECKPOINT.format(epoch)
-        tmp = final.with_name(final.name + ".partial")
+        tmp = partial_path(final)
         if main:
             self.work.mkdir(parents=True, exist_ok=True)
             if self.best()["epoch"] == epoch:
-                part = self.work / (BEST + ".partial")
+                part = partial_path(self.work / BEST)
                 save_file({k: v.contiguous() for k, v in self.unwrapped.state_dict().items()},
                           str(part))
                 part.replace(self.work / BEST)

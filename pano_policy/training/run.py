@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from pano_dataset.atomic import partial_path
 from pano_dataset.errors import PanoError
 from pano_dataset.format.features import ACTION, DEPTH, REWARD, RGB
 from pano_dataset.hashing import json_sha256
@@ -231,7 +232,7 @@ class Task:
         from pano_policy.training.card import model_card
 
         final = self.folder
-        tmp = final.with_name(final.name + ".partial")
+        tmp = partial_path(final)
         shutil.rmtree(tmp, ignore_errors=True)
         model.save_pretrained(tmp)
         pre, post = self.processors(model)

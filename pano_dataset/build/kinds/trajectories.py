@@ -4,7 +4,6 @@ action, for training the navigation policy by imitation."""
 from __future__ import annotations
 
 import json
-import os
 import time
 from collections import Counter
 from collections.abc import Iterator
@@ -13,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ...atomic import atomic_write
 from ...errors import PanoError
 from ...expert.feasibility import lacking_starts
 from ...expert.goals import Goal
@@ -88,7 +88,7 @@ class GoalPlan:
         return sum(len(t.actions) for t in self.trajectories)
 
     def save(self, path: Path) -> None:
-        """As an ``.npz`` of plain arrays (no pickle), written as ``.partial`` then renamed."""
+        """As an ``.npz`` of plain arrays (no pickle), whole or absent."""
         ts = self.trajectories
         arrays = {
             "poses": np.array([(p.x, p.y, p.yaw) for t in ts for p in t.poses], np.float64),
@@ -103,11 +103,11 @@ class GoalPlan:
             "rejections": np.array(json.dumps(dict(self.rejections))),
             "seconds": np.array(self.seconds, np.float64),
         }
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_name(path.name + ".partial")
-        with open(tmp, "wb") as f:
-            np.savez(f, **arrays)
-        os.replace(tmp, path)
+        def write(tmp: str) -> None:
+            with open(tmp, "wb") as f:  # a file, not a name: np.savez would append ".npz"
+                np.savez(f, **arrays)
+
+        atomic_write(path, write)
 
     @classmethod
     def load(cls, path: Path, goal: Goal) -> GoalPlan:

@@ -17,7 +17,6 @@ a larger ``--steps`` continues a finished one.
 from __future__ import annotations
 
 import json
-import os
 import re
 import shutil
 import sys
@@ -25,6 +24,7 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from pano_dataset.atomic import atomic_write, atomic_write_text
 from pano_dataset.build.config import check_count, default_workers
 from pano_dataset.errors import PanoError
 from pano_policy.baselines.rl.envs import HELD_OUT_SEED, WorldSpec, make_env, vec_env
@@ -102,12 +102,9 @@ def checkpoint_path(folder: Path, method_name: str, frames: int) -> Path:
 
 
 def save(model, path: Path) -> None:
-    """``model.save`` under a ``.partial.zip`` name, then renamed: a kill mid-save never leaves
-    a checkpoint (or model) that looks whole."""
-    tmp = path.with_name(path.stem + ".partial.zip")
-    path.parent.mkdir(parents=True, exist_ok=True)
-    model.save(tmp)
-    os.replace(tmp, path)
+    """``model.save``, whole or absent: a kill mid-save never leaves a checkpoint (or model)
+    that looks whole. (The temporary name ends in ``.partial``, so sb3 adds no ``.zip``.)"""
+    atomic_write(path, model.save)
 
 
 def newest_checkpoint(folder: Path) -> tuple[int, Path | None]:
@@ -133,9 +130,7 @@ def read_run(folder: Path) -> dict:
 
 
 def write_run(folder: Path, run: dict) -> None:
-    tmp = folder / f".{RUN}.partial"
-    tmp.write_text(json.dumps(run, indent=2))
-    os.replace(tmp, folder / RUN)
+    atomic_write_text(folder / RUN, json.dumps(run, indent=2))
 
 
 def check_resume(folder: Path, key: dict) -> dict:
@@ -272,9 +267,7 @@ def train(request: TrainRequest) -> dict:
         envs.close()
     final = checkpoint_path(folder, algo.name, model.num_timesteps)
     save(model, final)
-    tmp = folder / f".{MODEL}.partial"
-    shutil.copyfile(final, tmp)
-    os.replace(tmp, folder / MODEL)
+    atomic_write(folder / MODEL, lambda tmp: shutil.copyfile(final, tmp))
     run = {"key": key, "budget": {
         "frames": request.steps, "done": model.num_timesteps, "paper_frames": PAPER_FRAMES,
         "seconds": seconds + took,
