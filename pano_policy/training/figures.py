@@ -2,8 +2,8 @@
 as in the paper) and a policy's confusion matrix.
 
 matplotlib (Agg) is imported when a figure is drawn, so importing this module costs nothing.
-Each function writes one PNG atomically (``pano_dataset.atomic``), so a killed
-run never leaves a half-written figure under the final name, and returns its path.
+Each function writes one PNG atomically (``pano_dataset.atomic``), so a killed run never leaves
+a half-written figure under the final name, and returns its path.
 """
 
 from __future__ import annotations

@@ -27,7 +27,7 @@ from accelerate.utils import broadcast_object_list, send_to_device
 from safetensors.torch import load_file, save_file
 from torch import nn
 
-from pano_dataset.atomic import is_partial, partial_path
+from pano_dataset.atomic import atomic_write, is_partial, partial_path
 
 CHECKPOINT = "epoch-{:04d}"
 BEST = "best.safetensors"
@@ -163,10 +163,8 @@ class Trainer:
         if main:
             self.work.mkdir(parents=True, exist_ok=True)
             if self.best()["epoch"] == epoch:
-                part = partial_path(self.work / BEST)
-                save_file({k: v.contiguous() for k, v in self.unwrapped.state_dict().items()},
-                          str(part))
-                part.replace(self.work / BEST)
+                state = {k: v.contiguous() for k, v in self.unwrapped.state_dict().items()}
+                atomic_write(self.work / BEST, lambda tmp: save_file(state, tmp))
             shutil.rmtree(tmp, ignore_errors=True)
         self.acc.wait_for_everyone()
         self.acc.save_state(str(tmp))
