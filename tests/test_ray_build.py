@@ -102,6 +102,8 @@ def _task_mid_shard(proc: subprocess.Popen, staging: Path, since: float) -> int:
     pytest.fail("no shard task seen in 60 s")
 
 
+@pytest.mark.slow  # 33 s; the pool's own kill-mid-shard resume stays in the default suite
+# (tests/test_resume.py), and test_a_ray_build_equals_the_pool_build keeps Ray in it
 def test_a_pool_build_resumes_on_ray_and_a_task_killed_mid_shard_is_redone(
         tmp_path, cluster, reference, capsys):
     staging = tmp_path / ".house2-trajectories.partial"
