@@ -48,7 +48,9 @@ def cmd_eval(args: argparse.Namespace) -> int:
                      config=tuple((k, v) for k, v in (("check_trigger", args.check_trigger),
                                                       ("check_accept", args.check_accept),
                                                       ("loc_radius", args.loc_radius),
-                                                      ("unstick_turns", args.unstick_turns))
+                                                      ("unstick_turns", args.unstick_turns),
+                                                      ("approach", args.approach or None),
+                                                      ("approach_from", args.approach_from))
                                   if v is not None))
     request = EvalRequest(
         env=args.env, data=Path(args.data or lerobot_home() / "pano"), agent=spec,
@@ -139,6 +141,13 @@ def build_parser() -> argparse.ArgumentParser:
                    help="navigator: after this many turns in place in a row the policy's "
                         "actions are drawn from its softmax until it drives forward (default 0: "
                         "argmax throughout, the paper's)")
+    e.add_argument("--approach", action="store_true",
+                   help="navigator, no-loc: after a 360° check drive to where the goal views' "
+                        "depth puts the goal, then say done (accepted) or check again "
+                        "(pano's, not the paper's)")
+    e.add_argument("--approach-from", type=float,
+                   help="navigator, --approach: mean P(at goal) over which a declined check "
+                        "still approaches and checks again (default 0.5)")
     e.add_argument("--models", help="models root (default: $PANO_MODELS_HOME, else "
                                     "~/.cache/pano/models)")
     e.add_argument("--policy", help="a LeRobot policy folder, for --agent lerobot")

@@ -84,3 +84,11 @@ def tiny_models(tiny_build, tmp_path_factory):
     assert main(["train", "--env", "house2", "--preset", "tiny", "--data", str(data), "--out",
                  str(out), "--no-progress", "--device", "cpu", "--model", "all"]) == 0
     return data, out
+
+
+@pytest.fixture(scope="session")
+def world(tiny_build):
+    """An evaluation world on the tiny house2 build (32² frames)."""
+    from pano_policy.evaluation.world import world_from_dataset
+
+    return world_from_dataset(tiny_build["panoramas"].parent, "house2", "tiny")

@@ -11,6 +11,7 @@ from pathlib import Path
 import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
+import torch
 
 # a build of 8 trajectories shards: when the first is finished several are still to come, so
 # an interruption lands mid-build even when a test's polling runs late on a loaded machine
@@ -80,3 +81,56 @@ def alive(pid: int) -> bool:
     except (OSError, IndexError):
         return False
     return state != "Z"
+
+
+# ---------------------------------------------------------------------- navigator stand-ins
+class StubEncoder:
+    def embed(self, rgb, depth):
+        x = torch.as_tensor(rgb).float()
+        return x.reshape(*x.shape[:-3], -1)[..., :8] / 255.0
+
+
+class StubPolicy:
+    """Turns left forever (never collides); no done output."""
+
+    def __init__(self):
+        self.encoder, self.config = StubEncoder(), type("C", (), {"predict_done": False})()
+
+    def reset(self):
+        pass
+
+    def step_embeddings(self, current, goal=None):
+        return torch.tensor([[0.0, 1.0, 0.0]])
+
+
+class ScriptedChecker:
+    """P(at goal) from a script, then ``rest``."""
+
+    def __init__(self, script, rest=0.0):
+        self.script, self.rest = list(script), rest
+
+    def compute_reward(self, batch):
+        return torch.tensor([self.script.pop(0) if self.script else self.rest])
+
+
+def navigate(world, checker, limit=200, **config):
+    """One no-loc episode (seed 1) of the navigator on the stand-ins: (actions, phases,
+    navigator)."""
+    from pano_policy.evaluation import ImageNavEnv
+    from pano_policy.evaluation.agents import AgentSpec
+    from pano_policy.navigator import Navigator, NavigatorConfig
+
+    env = ImageNavEnv("house2", world=world, step_limit=limit)
+    nav = Navigator(AgentSpec(variant="no-loc"), world, NavigatorConfig(**config),
+                    policy=StubPolicy(), goal_checker=checker)
+    obs, info = env.reset(seed=1)
+    nav.reset(obs, info)
+    phases, actions = [], []
+    done = False
+    while not done:
+        a = nav.act(obs, info)
+        actions.append(a)
+        phases.append(nav.phase)
+        obs, _, term, trunc, info = env.step(a)
+        done = term or trunc
+    return actions, phases, nav

@@ -15,7 +15,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 import torch
-from helpers import alive, children
+from helpers import ScriptedChecker, StubPolicy, alive, children, navigate
 from helpers import one_line_error as _one_line_error
 
 from pano_dataset.errors import PanoError
@@ -93,13 +93,6 @@ def test_habitat_frame_round_trips_and_faces_the_same_way(yaw):
     # Habitat's agent looks along -Z; rotated, that must be pano's heading mapped to y-up
     facing = _rotate(rotation, [0.0, 0.0, -1.0])
     assert np.allclose(facing, [math.cos(yaw), 0.0, -math.sin(yaw)], atol=1e-9)
-
-
-@pytest.fixture(scope="module")
-def world(tiny_build):
-    from pano_policy.evaluation.world import world_from_dataset
-
-    return world_from_dataset(tiny_build["panoramas"].parent, "house2", "tiny")
 
 
 def _episode_set(world, n=3, goals="fresh"):
@@ -184,59 +177,10 @@ def test_a_collision_ends_the_episode_as_a_failure(world):
 
 
 # ---------------------------------------------------------------------- the navigator's check
-class _Encoder:
-    def embed(self, rgb, depth):
-        x = torch.as_tensor(rgb).float()
-        return x.reshape(*x.shape[:-3], -1)[..., :8] / 255.0
-
-
-class _Policy:
-    """Turns left forever (never collides); no done output."""
-
-    def __init__(self):
-        self.encoder, self.config = _Encoder(), type("C", (), {"predict_done": False})()
-
-    def reset(self):
-        pass
-
-    def step_embeddings(self, current, goal=None):
-        return torch.tensor([[0.0, 1.0, 0.0]])
-
-
-class _Checker:
-    """P(at goal) from a script, then ``rest``."""
-
-    def __init__(self, script, rest=0.0):
-        self.script, self.rest = list(script), rest
-
-    def compute_reward(self, batch):
-        return torch.tensor([self.script.pop(0) if self.script else self.rest])
-
-
-def _navigate(world, checker, limit=200, **config):
-    from pano_policy.evaluation import ImageNavEnv
-    from pano_policy.navigator import Navigator, NavigatorConfig
-
-    env = ImageNavEnv("house2", world=world, step_limit=limit)
-    nav = Navigator(AgentSpec(variant="no-loc"), world, NavigatorConfig(**config),
-                    policy=_Policy(), goal_checker=checker)
-    obs, info = env.reset(seed=1)
-    nav.reset(obs, info)
-    phases, actions = [], []
-    done = False
-    while not done:
-        a = nav.act(obs, info)
-        actions.append(a)
-        phases.append(nav.phase)
-        obs, _, term, trunc, info = env.step(a)
-        done = term or trunc
-    return actions, phases, nav
-
-
 def test_the_360_check_says_done_when_its_mean_is_over_the_threshold(world):
     # 3 policy steps below the trigger, then 0.995 starts a check; its 36 readings average 0.95
-    checker = _Checker([0.5, 0.5, 0.5, 0.995] + [0.95] * 36)
-    actions, phases, nav = _navigate(world, checker, align=False)
+    checker = ScriptedChecker([0.5, 0.5, 0.5, 0.995] + [0.95] * 36)
+    actions, phases, nav = navigate(world, checker, align=False)
     assert phases.count("check") == 36 and nav.checks == 1
     assert actions[:3] == [Action.LEFT] * 3 and actions[-1] == Action.STOP
     assert len(actions) == 3 + 36 + 1
@@ -245,8 +189,8 @@ def test_the_360_check_says_done_when_its_mean_is_over_the_threshold(world):
 def test_a_failed_check_resumes_the_policy_and_waits_before_the_next(world):
     # the check's readings average 0.5: resume; the trigger stays high, but a new check waits
     # for the cooldown's 10 policy actions
-    checker = _Checker([0.995] + [0.5] * 36, rest=0.999)
-    actions, phases, nav = _navigate(world, checker, limit=80, align=False)
+    checker = ScriptedChecker([0.995] + [0.5] * 36, rest=0.999)
+    actions, phases, nav = navigate(world, checker, limit=80, align=False)
     first_end = phases.index("check") + 36
     assert phases[first_end:first_end + 10] == ["policy"] * 10
     assert phases[first_end + 10] == "check" and nav.checks >= 2
@@ -256,10 +200,10 @@ def test_a_failed_check_resumes_the_policy_and_waits_before_the_next(world):
 def test_a_policy_turning_in_place_draws_its_actions_until_it_drives_forward(world):
     # the stand-in's argmax is left forever; after 5 turns in a row its actions are drawn from
     # its softmax (forward and right 0.21 each), and a forward starts the count again
-    never = _Checker([], rest=0.0)
-    assert set(_navigate(world, never, limit=40)[0]) == {Action.LEFT}
-    actions = _navigate(world, never, limit=60, unstick_turns=5)[0]
-    assert actions == _navigate(world, never, limit=60, unstick_turns=5)[0]  # seeded
+    never = ScriptedChecker([], rest=0.0)
+    assert set(navigate(world, never, limit=40)[0]) == {Action.LEFT}
+    actions = navigate(world, never, limit=60, unstick_turns=5)[0]
+    assert actions == navigate(world, never, limit=60, unstick_turns=5)[0]  # seeded
     assert actions[:5] == [Action.LEFT] * 5 and Action.FORWARD in actions
     since_forward = 0
     for a in actions:
@@ -272,13 +216,13 @@ def test_a_policy_turning_in_place_draws_its_actions_until_it_drives_forward(wor
 def test_alignment_turns_back_to_the_first_goal_view(world, view, turns, way):
     from pano_policy.navigator import Navigator
 
-    nav = Navigator(AgentSpec(variant="no-loc"), world, policy=_Policy(),
-                    goal_checker=_Checker([]))
+    nav = Navigator(AgentSpec(variant="no-loc"), world, policy=StubPolicy(),
+                    goal_checker=ScriptedChecker([]))
     goal = torch.eye(8)[None]  # view k's embedding: the k-th unit vector
     nav.goal, nav.pending = goal, []
     actions = [nav.finish(goal[:, view])]
     while nav.pending:
-        actions.append(nav.pending.pop())
+        actions.append(nav.pending.pop()[0])
     assert actions[-1] == Action.STOP and len(actions) == turns + 1
     assert all(a == way for a in actions[:-1])
 

@@ -42,13 +42,6 @@ def act_folder(tiny_build, tmp_path_factory):
     return out / "checkpoints" / "last" / "pretrained_model"
 
 
-@pytest.fixture(scope="module")
-def world(tiny_build):
-    from pano_policy.evaluation.world import world_from_dataset
-
-    return world_from_dataset(tiny_build["panoramas"].parent, "house2", "tiny")
-
-
 def test_the_lerobot_agent_plays_episodes_with_valid_actions(act_folder, world):
     import pano_policy.baselines.lerobot_policy  # noqa: F401  (registers the agent)
     from pano_policy.evaluation.agents import AgentSpec, agent_class, make_agent

@@ -20,11 +20,18 @@ lasts until the step limit.
 Before it emits ``done`` it turns to face the goal panorama's first view: the view whose
 embedding is nearest the current one tells the heading offset (45° a view), and it turns that
 many 10° steps back (the paper's local alignment). Every turn counts as a step.
+
+With ``approach`` (pano's; off by default) a 360° check is followed by a drive to where the
+goal views' depth puts the goal (``approach.py``: the check's depth frames matched against the
+goal panorama's), when that match is trusted: an accepted check then says done there (aligned
+by the match's heading), a declined one whose mean is over ``approach_from`` checks again there
+(and does not approach a second time before the policy has driven on).
 """
 
 from __future__ import annotations
 
 import json
+import math
 from dataclasses import dataclass, fields
 from pathlib import Path
 
@@ -36,6 +43,7 @@ from pano_dataset.sim.actions import Action
 from pano_dataset.sim.simulator import PANORAMA_VIEWS
 from pano_policy.evaluation.agents import Agent, AgentSpec, register_agent
 from pano_policy.evaluation.env import DEPTH, GOAL_DEPTH, GOAL_RGB, RGB
+from pano_policy.navigator.approach import circle_points, match, path_clear
 
 VARIANTS = ("no-loc", "loc", "policy-done")
 DONE_POLICY = "5h8g-done"  # the pano_nav variant with a done output
@@ -61,9 +69,17 @@ class NavigatorConfig:
     """Policy turns in place in a row (checks and the alignment not counted) after which its
     actions are drawn from its softmax, seeded by ``--seed`` and the episode, until it drives
     forward (pano's, not the paper's); 0: argmax throughout."""
+    approach: bool = False
+    """After a 360° check, drive to where the goal views' depth puts the goal, when that match
+    is trusted (pano's, not the paper's; module docstring)."""
+    approach_from: float = 0.5
+    """With ``approach``: mean P(at goal) over which a declined check still approaches, then
+    checks again."""
 
     def __post_init__(self) -> None:
-        for name in ("check_trigger", "check_accept"):
+        if not isinstance(self.approach, bool) and self.approach not in (0, 1):
+            raise PanoError(f"approach must be true or false, got {self.approach!r}")
+        for name in ("check_trigger", "check_accept", "approach_from"):
             value = getattr(self, name)
             if not isinstance(value, (int, float)) or not 0.0 <= value < 1.0:
                 raise PanoError(f"--{name.replace('_', '-')} must be a probability in [0, 1), "
@@ -165,8 +181,10 @@ class Navigator(Agent):
         self.policy.reset()
         self.goal = self.embed(observation[GOAL_RGB], observation[GOAL_DEPTH])[None]
         self.first = True
-        self.pending: list[Action] = []  # the alignment's turns and the final done, reversed
+        self.pending: list[tuple[Action, str]] = []  # queued (action, phase), last first
         self.probabilities: list[float] = []
+        self.depths: list[np.ndarray] = []  # the check's depth frames (approach)
+        self.rechecking = False  # this check follows an approach
         self.check_means: list[float] = []  # each 360° check's mean P(at goal), for the record
         self.cooldown = 0
         self.turns = 0  # the policy's turns in place since it last drove forward
@@ -186,16 +204,27 @@ class Navigator(Agent):
 
     def act(self, observation: dict, info: dict) -> int:
         if self.pending:
-            return int(self.pending.pop())
+            action, self.phase = self.pending.pop()
+            return int(action)
         current = self.embed(observation[RGB][None], observation[DEPTH][None])
         if self.phase == "check":
             self.probabilities.append(self.p_goal(current))
+            if self.config.approach:
+                self.depths.append(observation[DEPTH])
             if len(self.probabilities) < self.turns_per_circle:
                 return int(Action.LEFT)
             mean = sum(self.probabilities) / len(self.probabilities)
             self.check_means.append(round(mean, 4))
             accepted = mean > self.config.check_accept
-            self.probabilities = []
+            self.probabilities, depths, rechecked = [], self.depths, self.rechecking
+            self.depths, self.rechecking = [], False
+            if self.config.approach and (accepted or (mean > self.config.approach_from
+                                                      and not rechecked)):
+                moves = self.approach_moves(depths, observation[GOAL_DEPTH], accepted)
+                if moves:
+                    self.pending, self.rechecking = moves[::-1], not accepted
+                    self.checks += not accepted
+                    return self.act(observation, info)
             if accepted:
                 return self.finish(current)
             self.phase, self.cooldown = "policy", self.config.check_cooldown
@@ -233,12 +262,44 @@ class Navigator(Agent):
 
     def finish(self, current: torch.Tensor) -> int:
         """Align with the panorama's first view (if configured), then done."""
-        self.pending = [Action.STOP]
+        offset = 0.0
         if self.config.align:
             view = int(torch.cdist(current[None], self.goal)[0, 0].argmin())
             offset = view * 360.0 / PANORAMA_VIEWS  # degrees left of the first view
-            offset = offset - 360.0 if offset > 180.0 else offset
-            turns = round(abs(offset) / self.world.sim.robot.turn_step_deg)
-            self.pending += [Action.RIGHT if offset > 0 else Action.LEFT] * turns
-        self.phase = "align"
-        return int(self.pending.pop())
+        self.pending = [*self.turning(-offset, "align"), (Action.STOP, "align")][::-1]
+        action, self.phase = self.pending.pop()
+        return int(action)
+
+    def turning(self, degrees: float, phase: str) -> list[tuple[Action, str]]:
+        """The turns of ``degrees`` (left positive) the nearest way round, in whole steps."""
+        degrees = math.remainder(degrees, 360.0)
+        count = round(abs(degrees) / self.world.sim.robot.turn_step_deg)
+        return [(Action.LEFT if degrees > 0 else Action.RIGHT, phase)] * count
+
+    def approach_moves(self, depths: list[np.ndarray], goal_depth: np.ndarray,
+                       accepted: bool) -> list[tuple[Action, str]]:
+        """The drive to where the check's depth frames put the goal: turn to it, go straight,
+        then (accepted) align with the goal's first view and say done, or (declined) start
+        another check; none when the match is not trusted, the goal is under a step away or
+        the straight drive passes near anything the check saw."""
+        robot = self.world.sim.robot
+        here = circle_points(depths, [robot.turn_step * (k + 1) for k in range(len(depths))],
+                             robot)
+        there = circle_points(list(goal_depth), [2 * math.pi * k / PANORAMA_VIEWS
+                                                 for k in range(PANORAMA_VIEWS)], robot)
+        found = match(here, there)
+        if found is None or not found.trusted:
+            return []
+        distance, bearing = found.goal_from_robot()
+        forwards = round(distance / robot.forward_step)
+        turn = self.turning(math.degrees(bearing), "approach")
+        turned = robot.turn_step_deg * sum(1 if a == Action.LEFT else -1 for a, _ in turn)
+        if forwards == 0 or not path_clear(here, math.radians(turned),
+                                           forwards * robot.forward_step, robot.radius):
+            return []
+        moves = turn + [(Action.FORWARD, "approach")] * forwards
+        if not accepted:
+            return [*moves, (Action.LEFT, "check")]
+        heading = math.degrees(found.yaw) + turned  # left of the goal's first view
+        align = self.turning(-heading, "align") if self.config.align else []
+        return [*moves, *align, (Action.STOP, "align")]

@@ -1,0 +1,169 @@
+"""The final approach (pano's): depth frames to floor-plan points, the scan matcher against
+the truth in house2, and the navigator's drive to where the match puts the goal."""
+
+import math
+
+import numpy as np
+import pytest
+from helpers import ScriptedChecker, StubPolicy, navigate
+
+from pano_dataset.sim.actions import Action
+from pano_dataset.sim.pose import Pose2D
+from pano_dataset.sim.robot import RobotConfig
+from pano_dataset.sim.simulator import PANORAMA_VIEWS
+from pano_policy.navigator.approach import Match, circle_points, match, path_clear, plan_points
+
+
+def test_the_goal_lies_where_the_robots_pose_in_the_goal_frame_says():
+    # 1 m ahead of the goal, facing it: straight ahead; beside it, facing along +x: to the right
+    assert Match(1.0, 0.0, math.pi, 1.0).goal_from_robot() == pytest.approx((1.0, 0.0))
+    distance, bearing = Match(0.0, 1.0, 0.0, 1.0).goal_from_robot()
+    assert distance == pytest.approx(1.0) and bearing == pytest.approx(-math.pi / 2)
+    assert Match(0.0, 0.0, 0.0, 0.45).trusted is False  # too few inliers
+    assert Match(1.45, 0.0, 0.0, 0.9).trusted is False  # at the search window's edge
+
+
+def test_a_flat_wall_lies_flat_on_the_plan_without_floor_or_ceiling():
+    robot = RobotConfig()
+    depth = np.full((32, 32), 2000, np.uint16)  # a wall 2 m ahead fills the frame
+    points = plan_points(depth, math.pi / 2, robot)  # facing +y
+    assert len(points) and np.allclose(points[:, 1], 2.0)
+    assert np.abs(points[:, 0]).max() <= 2.0
+    rows = len(points) // 32  # rows between the floor cut and the ceiling cut
+    assert 0 < rows < 32
+    assert not len(plan_points(np.zeros((32, 32), np.uint16), 0.0, robot))  # no returns
+
+
+def test_a_drive_is_clear_only_when_nothing_seen_lies_near_its_line():
+    wall = np.array([[1.0, y] for y in np.linspace(-1, 1, 41)])  # 1 m ahead, across the way
+    assert not path_clear(wall, 0.0, 1.5, 0.2)  # straight through it
+    assert path_clear(wall, 0.0, 0.7, 0.2)  # stops 0.3 m short of it: 0.25 needed
+    assert not path_clear(wall, 0.0, 0.8, 0.2)
+    assert path_clear(wall, math.pi, 1.5, 0.2)  # away from it
+
+
+def _match_at(sim, goal: Pose2D, robot: Pose2D) -> Match:
+    step = sim.robot.turn_step
+    yaws = [step * (k + 1) for k in range(round(2 * math.pi / step))]
+    here = circle_points([sim.render(robot.turned(a)).depth for a in yaws], yaws, sim.robot)
+    there = circle_points([f.depth for f in sim.panorama(goal)],
+                          [2 * math.pi * k / PANORAMA_VIEWS for k in range(PANORAMA_VIEWS)],
+                          sim.robot)
+    return match(here, there)
+
+
+def _nearby(navmap, sim, rng, low, high):
+    """A goal pose and a free robot pose ``low``–``high`` metres from it."""
+    goal = navmap.sample_poses(rng, 1)[0]
+    while True:
+        d, a = rng.uniform(low, high), rng.uniform(-math.pi, math.pi)
+        robot = Pose2D(goal.x + d * math.cos(a), goal.y + d * math.sin(a),
+                       float(rng.uniform(-math.pi, math.pi)))
+        if navmap.is_free(robot.x, robot.y) and not sim.collides(robot):
+            return goal, robot
+
+
+def _truth(goal: Pose2D, robot: Pose2D) -> tuple[float, float, float]:
+    c, s = math.cos(goal.yaw), math.sin(goal.yaw)
+    dx, dy = robot.x - goal.x, robot.y - goal.y
+    return c * dx + s * dy, -s * dx + c * dy, math.remainder(robot.yaw - goal.yaw, 2 * math.pi)
+
+
+def test_the_matcher_finds_the_robot_near_the_goal(house2_sim, house2_map):
+    rng = np.random.default_rng(3)
+    errors = []
+    for _ in range(4):
+        goal, robot = _nearby(house2_map, house2_sim, rng, 0.2, 1.0)
+        found = _match_at(house2_sim, goal, robot)
+        x, y, yaw = _truth(goal, robot)
+        errors.append((math.hypot(found.x - x, found.y - y),
+                       abs(math.degrees(math.remainder(found.yaw - yaw, 2 * math.pi))),
+                       found.trusted))
+    # every pose found to a few cm; a robot that sees much the goal views do not (occlusions)
+    # fits fewer of its points and may go untrusted, never the other way round (next test)
+    assert max(e for e, *_ in errors) < 0.1 and max(a for _, a, _ in errors) < 3.0, errors
+    assert sum(trusted for *_, trusted in errors) >= 3, errors
+
+
+def test_a_robot_far_from_the_goal_is_not_trusted(house2_sim, house2_map):
+    rng = np.random.default_rng(4)
+    goal, robot = _nearby(house2_map, house2_sim, rng, 4.0, 6.0)
+    found = _match_at(house2_sim, goal, robot)
+    assert found is None or not found.trusted
+
+
+def _navigator(world, **config):
+    from pano_policy.evaluation.agents import AgentSpec
+    from pano_policy.navigator import Navigator, NavigatorConfig
+
+    return Navigator(AgentSpec(variant="no-loc"), world, NavigatorConfig(**config),
+                     policy=StubPolicy(), goal_checker=ScriptedChecker([]))
+
+
+def _circle(sim, pose: Pose2D) -> list[np.ndarray]:
+    """The depth frames a 360° check starting at ``pose`` sees, in the navigator's order."""
+    step = sim.robot.turn_step
+    return [sim.render(pose.turned(step * (k + 1))).depth for k in range(round(2 * math.pi / step))]
+
+
+def test_an_accepted_check_drives_to_the_goal_faces_its_first_view_and_stops(
+        world, house2_sim, house2_map):
+    # the navigator on the tiny world (its robot), the frames 64² (at 32² few matches pass)
+    assert world.sim.robot == house2_sim.robot
+    sim, rng = house2_sim, np.random.default_rng(5)
+    nav = _navigator(world, approach=True)
+    goal, start = _nearby(house2_map, sim, rng, 0.6, 1.0)
+    goal_depth = np.stack([f.depth for f in sim.panorama(goal)])
+    moves = nav.approach_moves(_circle(sim, start), goal_depth, accepted=True)
+    assert moves and moves[-1] == (Action.STOP, "align")
+    assert {phase for _, phase in moves} == {"approach", "align"}
+    sim.reset(start)
+    for action, _ in moves:
+        assert not sim.step(action).collided
+    assert sim.pose.distance_to(goal) < min(0.25, start.distance_to(goal) / 2)
+    assert abs(math.degrees(math.remainder(sim.pose.yaw - goal.yaw, 2 * math.pi))) <= 10
+
+
+def test_a_declined_check_near_the_goal_approaches_and_checks_again(world, house2_sim,
+                                                                     house2_map):
+    sim, rng = house2_sim, np.random.default_rng(5)
+    nav = _navigator(world, approach=True)
+    goal, start = _nearby(house2_map, sim, rng, 0.6, 1.0)
+    goal_depth = np.stack([f.depth for f in sim.panorama(goal)])
+    moves = nav.approach_moves(_circle(sim, start), goal_depth, accepted=False)
+    assert moves[-1] == (Action.LEFT, "check") and Action.STOP not in [a for a, _ in moves]
+
+
+def test_the_approach_is_off_by_default_and_its_settings_are_checked():
+    from pano_dataset.errors import PanoError
+    from pano_policy.navigator import NavigatorConfig
+
+    assert NavigatorConfig().approach is False
+    assert NavigatorConfig.from_overrides((("approach", True),)).approach is True
+    with pytest.raises(PanoError, match="approach-from"):
+        NavigatorConfig.from_overrides((("approach_from", 1.5),))
+
+
+def test_a_declined_check_over_approach_from_approaches_and_checks_once_more(world, monkeypatch):
+    from pano_policy.navigator import Navigator
+
+    calls = []
+
+    def approach_moves(self, depths, goal_depth, accepted):  # a stand-in drive (turns only)
+        calls.append((len(depths), goal_depth.shape[0], accepted))
+        return [(Action.LEFT, "approach")] * 2 + [(Action.LEFT, "check")]
+
+    monkeypatch.setattr(Navigator, "approach_moves", approach_moves)
+    checker = ScriptedChecker([0.995] + [0.6] * 36 + [0.6] * 36, rest=0.0)
+    actions, phases, nav = navigate(world, checker, limit=100, align=False, approach=True)
+    assert phases[:36] == ["check"] * 36 and phases[36:38] == ["approach"] * 2
+    assert phases[38:74] == ["check"] * 36 and phases[74] == "policy"
+    assert calls == [(36, PANORAMA_VIEWS, False)]  # the re-check declined: no second drive
+    assert nav.checks == 2 and nav.check_means == [0.6, 0.6]
+    # under approach_from, or without approach, a declined check goes straight back to the
+    # policy
+    for config in ({"approach": True, "approach_from": 0.7}, {}):
+        checker = ScriptedChecker([0.995] + [0.6] * 36, rest=0.0)
+        phases = navigate(world, checker, limit=60, align=False, **config)[1]
+        assert phases[36] == "policy"
+    assert len(calls) == 1
