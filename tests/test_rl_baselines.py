@@ -135,14 +135,16 @@ def _train(out, data, steps, *extra, method="ppo"):
 
 
 def _evaluate(agent, tmp_path, data):
-    """``pano-policy eval --agent <agent> --episodes 2`` of the run under ``tmp_path/models``:
-    its results.json."""
+    """``pano-policy eval --agent <agent> --episodes 2 --max-steps 60`` of the run under
+    ``tmp_path/models`` (an untrained model drives to the step limit: 60, not 500, keeps the
+    test short): its results.json."""
     from pano_policy.cli import main
 
     out = tmp_path / "eval"
     assert main(["eval", "--env", "house2", "--agent", agent, "--models",
                  str(tmp_path / "models"), "--data", str(data), "--out", str(out),
-                 "--episodes", "2", "--workers", "1", "--no-progress"]) == 0
+                 "--episodes", "2", "--max-steps", "60", "--workers", "1",
+                 "--no-progress"]) == 0
     results = json.loads((out / "house2" / agent / "results.json").read_text())
     assert results["episodes"]["count"] == 2
     return results
