@@ -328,6 +328,10 @@ def test_bad_input_is_one_line_before_any_work(tiny_models, tmp_path, capsys):
                    "--loc-radius must be a positive")
     one_line_error(capsys, [*base, "--unstick-turns", "-1", "--models", str(models)],
                    "--unstick-turns must be a whole number")
+    one_line_error(capsys, [*base, "--variant", "loc", "--approach", "--models", str(models)],
+                   "--approach follows the no-loc variant")
+    one_line_error(capsys, [*base, "--approach", "--approach-from", "1.5", "--models",
+                            str(models)], "--approach-from must be a probability")
     one_line_error(capsys, [*base, "--agent", "expert", "--check-accept", "0.5"],
                    "takes no config overrides")
     one_line_error(capsys, [*base, "--env", "house1"], "house1-panoramas")
@@ -348,7 +352,6 @@ def test_bad_input_is_one_line_before_any_work(tiny_models, tmp_path, capsys):
     one_line_error(capsys, [*base, "--agent", "expert", "--episode-file", str(path)],
                    "for env 'house1'")
     assert not (tmp_path / "house2" / "expert").exists()
-
 
 
 def test_the_docs_gymnasium_example_runs():

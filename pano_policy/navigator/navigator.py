@@ -136,7 +136,9 @@ class Navigator(Agent):
     @classmethod
     def check(cls, spec: AgentSpec, world) -> dict:
         variant = cls.resolve_variant(spec.variant)
-        NavigatorConfig.from_overrides(spec.config)
+        if NavigatorConfig.from_overrides(spec.config).approach and variant != "no-loc":
+            raise PanoError(f"--approach follows the no-loc variant's 360° checks; the "
+                            f"{variant} variant makes none")
         if spec.models is None:
             raise PanoError("the navigator needs --models (a models root)")
         record = {}
