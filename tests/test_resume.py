@@ -29,7 +29,9 @@ def reference(resumable_reference) -> Path:
     return resumable_reference
 
 
-@pytest.mark.parametrize("how", ["kill a worker", "ctrl-c", "kill the build"])
+# a killed build resumes as a Ctrl-C'd one does (the same shard records): it runs with -m slow
+@pytest.mark.parametrize("how", ["kill a worker", "ctrl-c",
+                                 pytest.param("kill the build", marks=pytest.mark.slow)])
 def test_an_interrupted_build_resumes_and_equals_an_uninterrupted_one(tmp_path, reference,
                                                                       capsys, how):
     proc = start_build(tmp_path, "--workers", "2")
