@@ -113,16 +113,22 @@ class ScriptedChecker:
         return torch.tensor([self.script.pop(0) if self.script else self.rest])
 
 
+def stub_navigator(world, checker=None, **config):
+    """The no-loc navigator on the stand-ins (``config``: ``NavigatorConfig``'s fields)."""
+    from pano_policy.evaluation.agents import AgentSpec
+    from pano_policy.navigator import Navigator, NavigatorConfig
+
+    return Navigator(AgentSpec(variant="no-loc"), world, NavigatorConfig(**config),
+                     policy=StubPolicy(), goal_checker=checker or ScriptedChecker([]))
+
+
 def navigate(world, checker, limit=200, **config):
     """One no-loc episode (seed 1) of the navigator on the stand-ins: (actions, phases,
     navigator)."""
     from pano_policy.evaluation import ImageNavEnv
-    from pano_policy.evaluation.agents import AgentSpec
-    from pano_policy.navigator import Navigator, NavigatorConfig
 
     env = ImageNavEnv("house2", world=world, step_limit=limit)
-    nav = Navigator(AgentSpec(variant="no-loc"), world, NavigatorConfig(**config),
-                    policy=StubPolicy(), goal_checker=checker)
+    nav = stub_navigator(world, checker, **config)
     obs, info = env.reset(seed=1)
     nav.reset(obs, info)
     phases, actions = [], []

@@ -5,13 +5,20 @@ import math
 
 import numpy as np
 import pytest
-from helpers import ScriptedChecker, StubPolicy, navigate
+from helpers import ScriptedChecker, navigate, stub_navigator
 
 from pano_dataset.sim.actions import Action
 from pano_dataset.sim.pose import Pose2D
 from pano_dataset.sim.robot import RobotConfig
 from pano_dataset.sim.simulator import PANORAMA_VIEWS
-from pano_policy.navigator.approach import Match, circle_points, match, path_clear, plan_points
+from pano_policy.navigator.approach import (
+    Match,
+    check_points,
+    goal_points,
+    match,
+    path_clear,
+    plan_points,
+)
 
 
 def test_the_goal_lies_where_the_robots_pose_in_the_goal_frame_says():
@@ -42,14 +49,19 @@ def test_a_drive_is_clear_only_when_nothing_seen_lies_near_its_line():
     assert path_clear(wall, math.pi, 1.5, 0.2)  # away from it
 
 
-def _match_at(sim, goal: Pose2D, robot: Pose2D) -> Match:
+def _circle(sim, pose: Pose2D) -> list[np.ndarray]:
+    """The depth frames a 360° check starting at ``pose`` sees, in the navigator's order."""
     step = sim.robot.turn_step
-    yaws = [step * (k + 1) for k in range(round(2 * math.pi / step))]
-    here = circle_points([sim.render(robot.turned(a)).depth for a in yaws], yaws, sim.robot)
-    there = circle_points([f.depth for f in sim.panorama(goal)],
-                          [2 * math.pi * k / PANORAMA_VIEWS for k in range(PANORAMA_VIEWS)],
-                          sim.robot)
-    return match(here, there)
+    return [sim.render(pose.turned(step * (k + 1))).depth for k in range(round(2 * math.pi / step))]
+
+
+def _goal_depth(sim, goal: Pose2D) -> np.ndarray:
+    return np.stack([f.depth for f in sim.panorama(goal)])
+
+
+def _match_at(sim, goal: Pose2D, robot: Pose2D) -> Match:
+    return match(check_points(_circle(sim, robot), sim.robot),
+                 goal_points(_goal_depth(sim, goal), sim.robot))
 
 
 def _nearby(navmap, sim, rng, low, high):
@@ -92,28 +104,14 @@ def test_a_robot_far_from_the_goal_is_not_trusted(house2_sim, house2_map):
     assert found is None or not found.trusted
 
 
-def _navigator(world, **config):
-    from pano_policy.evaluation.agents import AgentSpec
-    from pano_policy.navigator import Navigator, NavigatorConfig
-
-    return Navigator(AgentSpec(variant="no-loc"), world, NavigatorConfig(**config),
-                     policy=StubPolicy(), goal_checker=ScriptedChecker([]))
-
-
-def _circle(sim, pose: Pose2D) -> list[np.ndarray]:
-    """The depth frames a 360° check starting at ``pose`` sees, in the navigator's order."""
-    step = sim.robot.turn_step
-    return [sim.render(pose.turned(step * (k + 1))).depth for k in range(round(2 * math.pi / step))]
-
-
 def test_an_accepted_check_drives_to_the_goal_faces_its_first_view_and_stops(
         world, house2_sim, house2_map):
     # the navigator on the tiny world (its robot), the frames 64² (at 32² few matches pass)
     assert world.sim.robot == house2_sim.robot
     sim, rng = house2_sim, np.random.default_rng(5)
-    nav = _navigator(world, approach=True)
+    nav = stub_navigator(world, approach=True)
     goal, start = _nearby(house2_map, sim, rng, 0.6, 1.0)
-    goal_depth = np.stack([f.depth for f in sim.panorama(goal)])
+    goal_depth = _goal_depth(sim, goal)
     moves = nav.approach_moves(_circle(sim, start), goal_depth, accepted=True)
     assert moves and moves[-1] == (Action.STOP, "align")
     assert {phase for _, phase in moves} == {"approach", "align"}
@@ -127,9 +125,9 @@ def test_an_accepted_check_drives_to_the_goal_faces_its_first_view_and_stops(
 def test_a_declined_check_near_the_goal_approaches_and_checks_again(world, house2_sim,
                                                                      house2_map):
     sim, rng = house2_sim, np.random.default_rng(5)
-    nav = _navigator(world, approach=True)
+    nav = stub_navigator(world, approach=True)
     goal, start = _nearby(house2_map, sim, rng, 0.6, 1.0)
-    goal_depth = np.stack([f.depth for f in sim.panorama(goal)])
+    goal_depth = _goal_depth(sim, goal)
     moves = nav.approach_moves(_circle(sim, start), goal_depth, accepted=False)
     assert moves[-1] == (Action.LEFT, "check") and Action.STOP not in [a for a, _ in moves]
 

@@ -15,14 +15,13 @@ from dataclasses import replace
 import numpy as np
 import pytest
 import torch
-from helpers import ScriptedChecker, StubPolicy, alive, children, navigate
+from helpers import ScriptedChecker, alive, children, navigate, stub_navigator
 from helpers import one_line_error as _one_line_error
 
 from pano_dataset.errors import PanoError
 from pano_dataset.sim.actions import Action
 from pano_dataset.sim.pose import Pose2D
 from pano_policy.cli import main
-from pano_policy.evaluation.agents import AgentSpec
 from pano_policy.evaluation.episodes import (
     EpisodeSet,
     habitat_pose,
@@ -214,10 +213,7 @@ def test_a_policy_turning_in_place_draws_its_actions_until_it_drives_forward(wor
 @pytest.mark.parametrize("view, turns, way", [(0, 0, None), (2, 9, Action.RIGHT),
                                              (6, 9, Action.LEFT), (1, 4, Action.RIGHT)])
 def test_alignment_turns_back_to_the_first_goal_view(world, view, turns, way):
-    from pano_policy.navigator import Navigator
-
-    nav = Navigator(AgentSpec(variant="no-loc"), world, policy=StubPolicy(),
-                    goal_checker=ScriptedChecker([]))
+    nav = stub_navigator(world)
     goal = torch.eye(8)[None]  # view k's embedding: the k-th unit vector
     nav.goal, nav.pending = goal, []
     actions = [nav.finish(goal[:, view])]

@@ -19,7 +19,9 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import ndimage
 
+from pano_dataset.sim.pose import Pose2D
 from pano_dataset.sim.robot import RobotConfig
+from pano_dataset.sim.simulator import panorama_poses
 
 FLOOR = 0.1
 """Metres: points lower than this are the floor (dropped)."""
@@ -91,6 +93,18 @@ def circle_points(depths: list[np.ndarray], yaws: list[float], robot: RobotConfi
     if not len(points):
         return points
     return np.unique(np.floor(points / THIN), axis=0) * THIN + THIN / 2
+
+
+def check_points(depths: list[np.ndarray], robot: RobotConfig) -> np.ndarray:
+    """The points of a 360° check's frames (frame k after k + 1 left turns), in the frame of
+    the heading the check started from."""
+    return circle_points(depths, [robot.turn_step * (k + 1) for k in range(len(depths))], robot)
+
+
+def goal_points(goal_depth: np.ndarray, robot: RobotConfig) -> np.ndarray:
+    """The points of a goal panorama's depth views, in the frame of its first view."""
+    yaws = [pose.yaw for pose in panorama_poses(Pose2D(0.0, 0.0), len(goal_depth))]
+    return circle_points(list(goal_depth), yaws, robot)
 
 
 def path_clear(points: np.ndarray, heading: float, length: float, radius: float) -> bool:

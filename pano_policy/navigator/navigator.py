@@ -43,7 +43,7 @@ from pano_dataset.sim.actions import Action
 from pano_dataset.sim.simulator import PANORAMA_VIEWS
 from pano_policy.evaluation.agents import Agent, AgentSpec, register_agent
 from pano_policy.evaluation.env import DEPTH, GOAL_DEPTH, GOAL_RGB, RGB
-from pano_policy.navigator.approach import circle_points, match, path_clear
+from pano_policy.navigator.approach import check_points, goal_points, match, path_clear
 
 VARIANTS = ("no-loc", "loc", "policy-done")
 DONE_POLICY = "5h8g-done"  # the pano_nav variant with a done output
@@ -285,11 +285,8 @@ class Navigator(Agent):
         another check; none when the match is not trusted, the goal is under a step away or
         the straight drive passes near anything the check saw."""
         robot = self.world.sim.robot
-        here = circle_points(depths, [robot.turn_step * (k + 1) for k in range(len(depths))],
-                             robot)
-        there = circle_points(list(goal_depth), [2 * math.pi * k / PANORAMA_VIEWS
-                                                 for k in range(PANORAMA_VIEWS)], robot)
-        found = match(here, there)
+        here = check_points(depths, robot)
+        found = match(here, goal_points(goal_depth, robot))
         if found is None or not found.trusted:
             return []
         distance, bearing = found.goal_from_robot()
