@@ -20,7 +20,8 @@ A round ``r`` (under ``<out>/round-<r>/``):
 3. ``models/pano/<env>-pano_nav``: the policy trained on the trajectories and the visits of
    rounds 1..r, beside links to the autoencoder and goal checker it started with.
 4. ``eval/``: that policy, LOC and no-LOC, on the test episodes every round shares (round 0's,
-   evaluated under ``--evals``).
+   evaluated under ``--evals``). ``--approach`` adds a no-LOC run with ``pano-policy eval
+   --approach`` to every round, round 0's included (pano's final approach, not the paper's).
 
 Every step finds its output when it is there, so a stopped run started again goes on from
 where it was. Longer than a shell allows? ``nohup python pipelines/dagger.py --env house1 >
@@ -73,8 +74,20 @@ def navigator_config(args: argparse.Namespace) -> tuple:
 
 
 def flags(config: tuple) -> list[str]:
-    """The ``pano-policy eval`` flags that give the navigator ``config``'s overrides."""
-    return [f"--{name.replace('_', '-')}={value:g}" for name, value in config]
+    """The ``pano-policy eval`` flags that give the navigator ``config``'s overrides (a
+    ``True`` one is a switch)."""
+    return [f"--{name.replace('_', '-')}" + ("" if value is True else f"={value:g}")
+            for name, value in config]
+
+
+def evaluations(args: argparse.Namespace) -> list[tuple[str, str, tuple]]:
+    """Each round's evaluations on the test episodes: (the report's name for it, the
+    navigator's variant, its overrides in the order ``pano-policy eval`` puts them)."""
+    nav = navigator_config(args)
+    runs = [(variant, variant, nav) for variant in VARIANTS]
+    if args.approach:
+        runs.append(("no-loc, approach", "no-loc", nav + (("approach", True),)))
+    return runs
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -91,6 +104,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--unstick-turns", type=int, default=0,
                    help="the navigator's --unstick-turns in the rollouts and every evaluation "
                         "(default 0: argmax throughout)")
+    p.add_argument("--approach", action="store_true",
+                   help="evaluate every round's no-LOC navigator with --approach too (pano's "
+                        "final approach, not the paper's)")
     p.add_argument("--episodes", type=int, default=400, help="test episodes (default 400)")
     p.add_argument("--preset", default="default", help="tiny, default or paper")
     p.add_argument("--workers", type=int, help="evaluation workers (default: every core)")
@@ -121,15 +137,15 @@ def main(argv: list[str] | None = None) -> int:
     # overrides of the navigator's defaults name the results folders (AgentSpec.tag), in the
     # order pano-policy eval puts them
     nav = navigator_config(args)
-    evals += flags(nav)
     policy(["train", "--model", "all", *common, "--preset", args.preset, "--out",
             str(args.models), *quiet], log)
     test_file = EvalRequest(env, args.data, out=args.evals, episodes=args.episodes,
                             step_limit=args.max_steps).default_episode_file()
     rows = {0: {"models": args.models, "evals": args.evals, "visits": 0}}
-    for variant in VARIANTS:
+    for _, variant, config in evaluations(args):
         policy(["eval", *common, "--models", str(args.models), "--out", str(args.evals),
-                "--episodes", str(args.episodes), "--variant", variant, *evals, *quiet], log)
+                "--episodes", str(args.episodes), "--variant", variant, *evals, *flags(config),
+                *quiet], log)
     autoencoder_folder = model_folder(args.models, env, "pano_autoencoder")
     autoencoder, autoencoder_sha256 = load_autoencoder(autoencoder_folder)
     world, visits = WorldArgs(args.data, env).open(), []
@@ -140,7 +156,7 @@ def main(argv: list[str] | None = None) -> int:
         rollouts = here / "rollouts"
         policy(["eval", *common, "--models", str(before), "--out", str(rollouts), "--goals",
                 "train", "--episodes", str(args.rollouts), "--seed", str(r), "--variant",
-                "loc", *flags(stop), *evals, *quiet], log)
+                "loc", *flags(stop + nav), *evals, *quiet], log)
         print(f"== round {r}: label, render and embed the visits", file=sys.stderr, flush=True)
         visits.append(here / "visits")
         episode_file = EvalRequest(env, args.data, out=rollouts, episodes=args.rollouts,
@@ -162,10 +178,10 @@ def main(argv: list[str] | None = None) -> int:
         print(f"== round {r}: train the policy on the trajectories and {len(visits)} "
               "round(s) of visits", file=sys.stderr, flush=True)
         train(request)
-        for variant in VARIANTS:
+        for _, variant, config in evaluations(args):
             policy(["eval", *common, "--models", str(models), "--out", str(here / "eval"),
-                    "--episode-file", str(test_file), "--variant", variant, *evals, *quiet],
-                   log)
+                    "--episode-file", str(test_file), "--variant", variant, *evals,
+                    *flags(config), *quiet], log)
         rows[r] = {"models": models, "evals": here / "eval",
                    "visits": sum(dagger.load(v, autoencoder_sha256).meta["visits"]
                                  for v in visits)}
@@ -179,11 +195,13 @@ def report(args: argparse.Namespace, rows: dict[int, dict], log: list[str]) -> N
     lines = ["| round | visits trained on | policy accuracy (test goals) |", "|---|---|---|"]
     for r, row in rows.items():
         nav = json.loads((model_folder(row["models"], env, "pano_nav") / METRICS).read_text())
-        results[r] = {v: json.loads((run_folder(row["evals"], env, v, navigator_config(args))
-                                     / "results.json").read_text()) for v in VARIANTS}
+        results[r] = {name: json.loads((run_folder(row["evals"], env, variant, config)
+                                        / "results.json").read_text())
+                      for name, variant, config in evaluations(args)}
         results[r]["policy_accuracy"] = nav["test"]["test_accuracy"]
         lines.append(f"| {r} | {row['visits']:,} | {nav['test']['test_accuracy']:.3f} |")
-        table += [(f"round {r}, {v}", results[r][v]["summary"]) for v in VARIANTS]
+        table += [(f"round {r}, {name}", results[r][name]["summary"])
+                  for name, _, _ in evaluations(args)]
     text = [f"# DAgger, {env}, preset {args.preset}\n",
             f"Round 0 is the policy trained on the expert trajectories alone; round r adds the "
             f"states the policy of round r - 1 reached in {args.rollouts} rollouts to training "
@@ -192,7 +210,10 @@ def report(args: argparse.Namespace, rows: dict[int, dict], log: list[str]) -> N
             "goal."
             + (f" The navigator draws its actions from the policy's softmax after "
                f"{args.unstick_turns} turns in place in a row (--unstick-turns)."
-               if args.unstick_turns else "") + "\n", *lines, "", markdown_table(table, env),
+               if args.unstick_turns else "")
+            + (" The no-loc, approach rows add pano's final approach to the no-LOC navigator "
+               "(--approach, not the paper's; docs/evaluation.md)." if args.approach else "")
+            + "\n", *lines, "", markdown_table(table, env),
             "## Commands\n", "```", *log, "```"]
     write_text(args.out / "dagger.md", "\n".join(text) + "\n")
     write_text(args.out / "dagger.json", json.dumps({"results": results, "commands": log},

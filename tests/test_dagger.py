@@ -119,8 +119,10 @@ def test_a_dagger_round_trains_on_the_visits_and_is_evaluated_beside_round_0(tin
                                       .read_text())
     # rollouts ended at the success radius, by a navigator that breaks its turns in place:
     # their own folder, the visits collected again from them and the policy trained again on
-    # those; the evaluations in folders of their own too
-    wider = _dagger(data, models, tmp_path, "--stop-radius", "0.5", "--unstick-turns", "5")
+    # those; the evaluations in folders of their own too, with the final approach's no-LOC
+    # runs beside them
+    wider = _dagger(data, models, tmp_path, "--stop-radius", "0.5", "--unstick-turns", "5",
+                    "--approach")
     assert wider.returncode == 0, wider.stderr[-3000:]
     run = round1 / "rollouts" / "house2" / "navigator-loc-unstick-turns5"
     assert json.loads((run / "run.json").read_text())["agent"]["config"] == [
@@ -133,7 +135,14 @@ def test_a_dagger_round_trains_on_the_visits_and_is_evaluated_beside_round_0(tin
     retrained = json.loads((round1 / "models" / "pano" / "house2-pano_nav" / "training.json")
                            .read_text())
     assert retrained["dagger"] == [again_meta]
-    assert "done within 0.5 m of the goal" in (tmp_path / "out" / "dagger.md").read_text()
+    for evals in (tmp_path / "evals", round1 / "eval"):
+        run = evals / "house2" / "navigator-no-loc-unstick-turns5-approach1"
+        assert json.loads((run / "run.json").read_text())["agent"]["config"] == [
+            ["unstick_turns", 5], ["approach", True]]
+    report = (tmp_path / "out" / "dagger.md").read_text()
+    for row in ("done within 0.5 m of the goal", "| round 0, no-loc, approach |",
+                "| round 1, no-loc, approach |", "--unstick-turns=5 --approach"):
+        assert row in report
 
 
 @pytest.mark.parametrize("bad, says", [(["--rounds", "0"], "at least 1"),
