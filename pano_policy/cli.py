@@ -56,7 +56,8 @@ def cmd_eval(args: argparse.Namespace) -> int:
         env=args.env, data=Path(args.data or lerobot_home() / "pano"), agent=spec,
         out=Path(args.out or eval_home()), episodes=args.episodes, goals=args.goals,
         episode_file=Path(args.episode_file) if args.episode_file else None, seed=args.seed,
-        step_limit=args.max_steps, workers=args.workers or default_workers(),
+        step_limit=args.max_steps,
+        workers=default_workers() if args.workers is None else args.workers,
         renderer=args.renderer, progress=not args.no_progress, overwrite=args.overwrite,
         command=args.command_line)
     evaluate(request)
@@ -73,10 +74,10 @@ def cmd_baseline_train(args: argparse.Namespace) -> int:
                       args.renderer)
     train(TrainRequest(
         method=args.method, world=world, out=Path(args.out or models_home()), steps=args.steps,
-        seed=args.seed, envs=args.envs or default_workers(),
+        seed=args.seed, envs=default_workers() if args.envs is None else args.envs,
         checkpoint_every=args.checkpoint_every, eval_every=args.eval_every,
-        eval_episodes=args.eval_episodes, collisions=args.collisions,
-        progress=not args.no_progress))
+        eval_episodes=args.eval_episodes, eval_max_steps=args.eval_max_steps,
+        collisions=args.collisions, progress=not args.no_progress))
     return 0
 
 
@@ -198,6 +199,9 @@ def build_parser() -> argparse.ArgumentParser:
                     help="frames between the learning curve's points")
     bt.add_argument("--eval-episodes", type=int, default=10,
                     help="held-out episodes per curve point (default 10)")
+    bt.add_argument("--eval-max-steps", type=int,
+                    help="step limit of the held-out episodes (default: the evaluation's, "
+                         "from the map's size)")
     bt.add_argument("--collisions", default="block",
                     help="in training episodes a collision blocks the move and the episode goes "
                          "on (block, Habitat's rule, the default) or ends it (end, the "

@@ -232,6 +232,8 @@ def main(argv: list[str] | None = None) -> int:
     args = p.parse_args(argv)
     if args.train is not None and args.train < 1:
         p.error("--train must be at least one frame")
+    if args.workers is not None and args.workers < 1:
+        p.error(f"--workers must be at least 1, got {args.workers}")
     from pano_policy.evaluation.agents import load_agents
 
     load_agents()

@@ -125,6 +125,8 @@ def main(argv: list[str] | None = None) -> int:
         p.error(f"--stop-radius must be a positive number of metres, got {args.stop_radius}")
     if args.unstick_turns < 0:
         p.error(f"--unstick-turns must be at least 0, got {args.unstick_turns}")
+    if args.workers is not None and args.workers < 1:
+        p.error(f"--workers must be at least 1, got {args.workers}")
     # the report's commands: this one (which also labels the visits and trains each round's
     # policy), then each pano-policy step it ran
     env, out = args.env, args.out.resolve()
@@ -132,7 +134,7 @@ def main(argv: list[str] | None = None) -> int:
                        *(sys.argv[1:] if argv is None else argv)])]
     common = ["--env", env, "--data", str(args.data)]
     quiet = ["--no-progress"] if args.no_progress else []
-    evals = ["--workers", str(args.workers)] if args.workers else []
+    evals = ["--workers", str(args.workers)] if args.workers is not None else []
     evals += ["--max-steps", str(args.max_steps)] if args.max_steps else []
     # overrides of the navigator's defaults name the results folders (AgentSpec.tag), in the
     # order pano-policy eval puts them
@@ -164,7 +166,7 @@ def main(argv: list[str] | None = None) -> int:
                                    step_limit=args.max_steps).default_episode_file()
         dagger.collect(visits[-1], run_folder(rollouts, env, "loc", stop + nav), episode_file,
                        world, autoencoder, autoencoder_sha256, not args.no_progress,
-                       args.workers or default_workers())
+                       default_workers() if args.workers is None else args.workers)
         models = here / "models"
         for type_name in ("pano_autoencoder", "pano_goal_checker"):
             link = model_folder(models, env, type_name)

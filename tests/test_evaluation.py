@@ -318,6 +318,7 @@ def test_bad_input_is_one_line_before_any_work(tiny_models, tmp_path, capsys):
     one_line_error(capsys, [*base, "--variant", "policy-done", "--models", str(models)],
                    "needs its policy", "5h8g-done")
     one_line_error(capsys, [*base, "--episodes", "0"], "--episodes")
+    one_line_error(capsys, [*base, "--workers", "0"], "--workers must be an integer >= 1")
     one_line_error(capsys, [*base, "--check-accept", "1.5", "--models", str(models)],
                    "--check-accept must be a probability")
     one_line_error(capsys, [*base, "--loc-radius", "0", "--models", str(models)],

@@ -70,7 +70,8 @@ def test_the_comparison_table_has_the_papers_rows_ours_and_what_is_not_trained(t
     shutil.copytree(shared, models)
     assert main(["baseline", "train", "--method", "ppo", "--env", "house2", "--data", str(data),
                  "--out", str(models), "--steps", "128", "--envs", "1", "--eval-every",
-                 "100000", "--eval-episodes", "1", "--no-progress"]) == 0
+                 "100000", "--eval-episodes", "1", "--eval-max-steps", "60",
+                 "--no-progress"]) == 0
     spec = importlib.util.spec_from_file_location("comparison",
                                                   ROOT / "pipelines" / "comparison.py")
     comparison = importlib.util.module_from_spec(spec)

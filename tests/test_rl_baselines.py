@@ -131,7 +131,20 @@ def _train(out, data, steps, *extra, method="ppo"):
     return main(["baseline", "train", "--method", method, "--env", "house2", "--data", str(data),
                  "--out", str(out), "--steps", str(steps), "--envs", "2",
                  "--checkpoint-every", "128", "--eval-every", "100000", "--eval-episodes", "1",
-                 "--no-progress", *extra])
+                 "--eval-max-steps", "60", "--no-progress", *extra])
+
+
+@pytest.mark.parametrize("bad, says", [(["--steps", "0"], "at least one frame"),
+                                       (["--envs", "0"], "--envs must be an integer >= 1"),
+                                       (["--eval-max-steps", "0"], "at least one step"),
+                                       (["--method", "sac"], "ppo")])
+def test_bad_training_values_are_refused_before_any_work(bad, says, tmp_path, capsys):
+    from pano_policy.cli import main
+
+    assert main(["baseline", "train", "--method", "ppo", "--env", "house2", "--out",
+                 str(tmp_path / "models"), *bad]) == 2
+    assert says in capsys.readouterr().err
+    assert not (tmp_path / "models").exists()
 
 
 def _evaluate(agent, tmp_path, data):
@@ -167,9 +180,11 @@ def test_ppo_trains_resumes_and_evaluates(tiny_build, tmp_path):
     assert _train(tmp_path / "models", data, 512) == 0
     run = json.loads((folder / "run.json").read_text())
     assert run["budget"]["done"] == 512
-    # the curve: the untrained model at 0, each session's end; none repeated on resuming
+    # the curve: the untrained model at 0, each session's end; none repeated on resuming;
+    # each point's held-out episodes under --eval-max-steps
     curve = json.loads((folder / "curve.json").read_text())
     assert [p["frames"] for p in curve] == [0, 256, 512]
+    assert {p["step_limit"] for p in curve} == {60}
     # another seed in the same folder is refused in one line
     assert _train(tmp_path / "models", data, 768, "--seed", "1") == 2
 
@@ -294,7 +309,8 @@ def test_a_killed_ppo_training_resumes_from_its_newest_checkpoint(tiny_build, tm
     folder = run_folder(tmp_path / "models", "house2", "ppo")
     args = ["baseline", "train", "--method", "ppo", "--env", "house2", "--data", str(data),
             "--out", str(tmp_path / "models"), "--envs", "2", "--checkpoint-every", "256",
-            "--eval-every", "100000", "--eval-episodes", "1", "--no-progress"]
+            "--eval-every", "100000", "--eval-episodes", "1", "--eval-max-steps", "60",
+            "--no-progress"]
     proc = subprocess.Popen([sys.executable, "-m", "pano_policy.cli", *args, "--steps",
                              "100000"], env={**os.environ}, start_new_session=True)
     try:

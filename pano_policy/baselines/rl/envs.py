@@ -96,10 +96,10 @@ class TargetWorld(EvalWorld):
 
 def make_env(spec: WorldSpec, reward: str, threads: int = 1, *,
              wrapper: type[PointGoalWrapper] = PointGoalWrapper, targets: Targets = (),
-             collisions: str = "end") -> PointGoalWrapper:
+             collisions: str = "end", step_limit: int | None = None) -> PointGoalWrapper:
     """The env of ``spec`` in this process under ``wrapper``, torch limited to ``threads``; its
-    random episodes go to ``targets`` where given; ``collisions`` end episodes or block moves
-    (``ImageNavEnv``'s)."""
+    random episodes go to ``targets`` where given; ``collisions`` end episodes or block moves,
+    ``step_limit`` caps them (``ImageNavEnv``'s)."""
     import torch
 
     from pano_policy.evaluation.env import ImageNavEnv
@@ -108,7 +108,8 @@ def make_env(spec: WorldSpec, reward: str, threads: int = 1, *,
     world = spec.open()
     if targets:
         world = TargetWorld.of(world, targets)
-    return wrapper(ImageNavEnv(world.env, world=world, collisions=collisions), reward)
+    return wrapper(ImageNavEnv(world.env, world=world, collisions=collisions,
+                               step_limit=step_limit), reward)
 
 
 def env_factory(spec: WorldSpec, reward: str, **kwargs) -> Callable[[], PointGoalWrapper]:

@@ -65,6 +65,9 @@ class TrainRequest:
     """Frames between the learning curve's points."""
     eval_episodes: int = 10
     """Held-out episodes per curve point."""
+    eval_max_steps: int | None = None
+    """Step limit of the held-out episodes (None: the episodes' own, ``default_step_limit``
+    of the map, as the evaluation's)."""
     torch_threads: int = field(default_factory=default_workers)
     """Torch threads of the learner process: every core (``pipelines/bench_rl.py`` measures
     the choice: the env workers wait while the learner updates)."""
@@ -85,6 +88,8 @@ class TrainRequest:
                             f"{', '.join(COLLISIONS)}")
         for name in ("checkpoint_every", "eval_every", "eval_episodes", "torch_threads"):
             check_count(name.replace("_", "-"), getattr(self, name), 1, "at least one")
+        if self.eval_max_steps is not None:
+            check_count("eval-max-steps", self.eval_max_steps, 1, "at least one step")
         if self.world.resolution is not None:
             check_count("resolution", self.world.resolution, MIN_RESOLUTION, "pixels a side")
 
@@ -150,9 +155,11 @@ class Curve:
         self.path = folder / CURVE
         self.points = json.loads(self.path.read_text()) if self.path.is_file() else []
 
-    def add(self, frames: int, success: float, episodes: int) -> None:
+    def add(self, frames: int, success: float, episodes: int, step_limit: int | None) -> None:
+        """A point; ``step_limit`` None: the episodes' own."""
         self.points = [p for p in self.points if p["frames"] < frames]
-        self.points.append({"frames": frames, "success": success, "episodes": episodes})
+        self.points.append({"frames": frames, "success": success, "episodes": episodes,
+                            "step_limit": step_limit})
         self.path.write_text(json.dumps(self.points, indent=1))
         self.plot()
 
@@ -177,7 +184,8 @@ def add_point(curve: Curve, model, env, episodes: int) -> None:
     from pano_policy.baselines.rl.driver import success_rate
 
     seeds = [HELD_OUT_SEED + k for k in range(episodes)]
-    curve.add(model.num_timesteps, success_rate(model, env, seeds), episodes)
+    curve.add(model.num_timesteps, success_rate(model, env, seeds), episodes,
+              env.unwrapped.step_limit)
 
 
 def callbacks(request: TrainRequest, algo: Method, folder: Path, curve: Curve):
@@ -204,7 +212,8 @@ def callbacks(request: TrainRequest, algo: Method, folder: Path, curve: Curve):
     class HeldOut(BaseCallback):
         def _on_training_start(self) -> None:
             self.env = make_env(request.world, algo.reward, request.torch_threads,
-                                wrapper=algo.wrapper())  # fresh goals, never the targets
+                                wrapper=algo.wrapper(),  # fresh goals, never the targets
+                                step_limit=request.eval_max_steps)
             self.next = (self.num_timesteps // request.eval_every) * request.eval_every
             if curve.points and curve.points[-1]["frames"] >= self.next:
                 self.next += request.eval_every
