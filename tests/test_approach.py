@@ -12,6 +12,7 @@ from pano_dataset.sim.pose import Pose2D
 from pano_dataset.sim.robot import RobotConfig
 from pano_dataset.sim.simulator import PANORAMA_VIEWS
 from pano_policy.navigator.approach import (
+    RANGE,
     Match,
     check_points,
     goal_points,
@@ -39,6 +40,12 @@ def test_a_flat_wall_lies_flat_on_the_plan_without_floor_or_ceiling():
     rows = len(points) // 32  # rows between the floor cut and the ceiling cut
     assert 0 < rows < 32
     assert not len(plan_points(np.zeros((32, 32), np.uint16), 0.0, robot))  # no returns
+    # a wall 5.9 m ahead: its sides lie beyond RANGE on the plan, and are dropped (they once
+    # fell off the matcher's grid)
+    far = plan_points(np.full((32, 32), 5900, np.uint16), 0.0, robot)
+    assert len(far) and np.hypot(far[:, 0], far[:, 1]).max() <= RANGE
+    assert np.abs(far[:, 1]).max() < 5.9 * math.tan(math.radians(robot.fov_deg) / 2) - 0.5
+    assert match(far, far) is not None
 
 
 def test_a_drive_is_clear_only_when_nothing_seen_lies_near_its_line():

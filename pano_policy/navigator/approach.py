@@ -28,7 +28,8 @@ FLOOR = 0.1
 TOP = 2.0
 """Metres: points higher than this are the ceiling (dropped)."""
 RANGE = 6.0
-"""Metres: farther points are dropped (their position errs the most)."""
+"""Metres on the floor plan: farther points are dropped (their position errs the most; the
+matcher's grid holds every point within this)."""
 CELL = 0.025
 """Metres: the matcher's grid."""
 THIN = 0.05
@@ -80,8 +81,10 @@ def plan_points(depth_mm: np.ndarray, yaw: float, robot: RobotConfig) -> np.ndar
     u = (np.arange(w) + 0.5 - w / 2) / f  # right of the optical axis, per metre of depth
     v = (np.arange(h) + 0.5 - h / 2) / f  # below it
     height = robot.camera_height - v[:, None] * depth
-    keep = (depth > 0) & (depth <= RANGE) & (height >= FLOOR) & (height <= TOP)
-    ahead, left = depth[keep], -(u[None, :] * depth)[keep]
+    across = u[None, :] * depth  # a frame's corners lie farther than their depth
+    keep = ((depth > 0) & (np.hypot(depth, across) <= RANGE) & (height >= FLOOR)
+            & (height <= TOP))
+    ahead, left = depth[keep], -across[keep]
     c, s = math.cos(yaw), math.sin(yaw)
     return np.stack([c * ahead - s * left, s * ahead + c * left], axis=1)
 
