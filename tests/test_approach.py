@@ -172,3 +172,25 @@ def test_a_declined_check_over_approach_from_approaches_and_checks_once_more(wor
         phases = navigate(world, checker, limit=60, align=False, **config)[1]
         assert phases[36] == "policy"
     assert len(calls) == 1
+
+
+def test_the_report_counts_the_drives_and_where_the_last_one_left_the_robot():
+    from pano_policy.evaluation.harness import Record
+    from pano_policy.evaluation.metrics import Outcome
+    from pano_policy.evaluation.report import final_approach
+
+    def record(k, phases, after, done=True, collided=False):
+        """An episode to the goal at the origin whose last drive ends at ``after``."""
+        last = phases.rindex("m") if "m" in phases else len(phases) - 1
+        poses = [[2.0, 0.0, 0.0]] * (last + 1) + [[*after, 0.0]] * (len(phases) - last)
+        outcome = Outcome(k, f"g{k}", done, math.hypot(*after), collided, len(phases), 500,
+                          1.0, 1.0, 1.0)
+        return Record(outcome, [0.0, 0.0, 0.0], poses, phases)
+
+    records = [record(0, "ppcmma", (0.03, 0.04)),  # drove, aligned, said done: a success
+               record(1, "ppcmm", (0.3, 0.4), done=False, collided=True),  # hit a wall
+               record(2, "pcmmcmmpp", (0.6, 0.8), done=False),  # two drives, then drove on
+               record(3, "ppp", (2.0, 0.0), done=False)]  # never drove
+    table = final_approach(records)
+    assert "| 3 of 4 | 4 | 1 | 0.50 / 0.90 / 1.00 m | 1 |" in table
+    assert final_approach(records[3:]) == ""

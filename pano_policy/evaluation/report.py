@@ -7,11 +7,13 @@ from __future__ import annotations
 import csv
 import json
 import math
+import re
 from pathlib import Path
 
 import numpy as np
 
 from pano_dataset.atomic import atomic_write
+from pano_policy.evaluation.harness import PHASE_CODES
 from pano_policy.evaluation.metrics import MEASURES
 from pano_policy.evaluation.paper import RESULTS as PAPER
 from pano_policy.training.figures import _plt, _save
@@ -61,6 +63,30 @@ def by_nearest_goal(records: list) -> str:
         rate = f"{sum(o.success for o in inside) / len(inside):.3f}" if inside else "—"
         lines.append(f"| {label} | {len(inside)} | {rate} |")
     return "\n".join(lines) + "\n"
+
+
+def final_approach(records: list) -> str:
+    """The navigator's final approach (``--approach``) as a Markdown table: the episodes that
+    drove, their drives, how they ended, and how far from the goal the last drive left the
+    robot; empty when no episode drove."""
+    code = PHASE_CODES["approach"]
+    drove = [r for r in records if code in r.phases]
+    if not drove:
+        return ""
+    drives = sum(len(re.findall(f"{code}+", r.phases)) for r in drove)
+    after, crashed = [], 0
+    for r in drove:
+        last = r.phases.rindex(code)
+        x, y = r.poses[last + 1][:2]  # the pose after the last drive's last action
+        after.append(math.hypot(x - r.goal[0], y - r.goal[1]))
+        crashed += r.outcome.collided and last == len(r.phases) - 1
+    median, p90, worst = np.percentile(after, [50, 90, 100])
+    return ("| final approach: episodes that drove | drives | of those episodes, successes | "
+            "distance to the goal after the last drive (median / 90 % / max) | drives ended "
+            "by a collision |\n|---|---|---|---|---|\n"
+            f"| {len(drove)} of {len(records)} | {drives} | "
+            f"{sum(r.outcome.success for r in drove)} | {median:.2f} / {p90:.2f} / {worst:.2f} m "
+            f"| {crashed} |\n")
 
 
 def write_csv(path: Path, records: list) -> None:
@@ -165,7 +191,9 @@ def write_report(folder: Path, result: dict, records: list, navmap) -> None:
               f"{result['throughput']['steps_per_s']:.0f} actions/s, "
               f"{result['throughput']['episodes_per_min']:.1f} episodes/min "
               f"({result['workers']} workers).\n\n"
-            + by_nearest_goal(records) + "\n![trajectories](trajectories.png)\n")
+            + by_nearest_goal(records)
+            + (f"\n{table}" if (table := final_approach(records)) else "")
+            + "\n![trajectories](trajectories.png)\n")
     write_text(folder / "results.md", text)
     trajectory_plots(folder, navmap, records, f"{result['env']}: {result['agent_tag']}")
     write_text(folder / "results.json", json.dumps(result, indent=2, default=str))
