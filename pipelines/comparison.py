@@ -71,7 +71,7 @@ def eval_argv(args: argparse.Namespace, env: str, agent: str, variant: str | Non
             "--workers", str(args.workers or default_workers())]
     if variant:
         argv += ["--variant", variant]
-    if args.max_steps:
+    if args.max_steps is not None:
         argv += ["--max-steps", str(args.max_steps)]
     return argv
 
@@ -232,8 +232,9 @@ def main(argv: list[str] | None = None) -> int:
     args = p.parse_args(argv)
     if args.train is not None and args.train < 1:
         p.error("--train must be at least one frame")
-    if args.workers is not None and args.workers < 1:
-        p.error(f"--workers must be at least 1, got {args.workers}")
+    for name in ("workers", "max_steps"):
+        if getattr(args, name) is not None and getattr(args, name) < 1:
+            p.error(f"--{name.replace('_', '-')} must be at least 1, got {getattr(args, name)}")
     from pano_policy.evaluation.agents import load_agents
 
     load_agents()

@@ -125,8 +125,9 @@ def main(argv: list[str] | None = None) -> int:
         p.error(f"--stop-radius must be a positive number of metres, got {args.stop_radius}")
     if args.unstick_turns < 0:
         p.error(f"--unstick-turns must be at least 0, got {args.unstick_turns}")
-    if args.workers is not None and args.workers < 1:
-        p.error(f"--workers must be at least 1, got {args.workers}")
+    for name in ("workers", "max_steps"):
+        if getattr(args, name) is not None and getattr(args, name) < 1:
+            p.error(f"--{name.replace('_', '-')} must be at least 1, got {getattr(args, name)}")
     # the report's commands: this one (which also labels the visits and trains each round's
     # policy), then each pano-policy step it ran
     env, out = args.env, args.out.resolve()
@@ -135,7 +136,7 @@ def main(argv: list[str] | None = None) -> int:
     common = ["--env", env, "--data", str(args.data)]
     quiet = ["--no-progress"] if args.no_progress else []
     evals = ["--workers", str(args.workers)] if args.workers is not None else []
-    evals += ["--max-steps", str(args.max_steps)] if args.max_steps else []
+    evals += ["--max-steps", str(args.max_steps)] if args.max_steps is not None else []
     # overrides of the navigator's defaults name the results folders (AgentSpec.tag), in the
     # order pano-policy eval puts them
     nav = navigator_config(args)

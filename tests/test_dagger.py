@@ -149,7 +149,8 @@ def test_a_dagger_round_trains_on_the_visits_and_is_evaluated_beside_round_0(tin
                                        (["--rollouts", "0"], "at least 1"),
                                        (["--stop-radius", "0"], "must be a positive number"),
                                        (["--unstick-turns", "-1"], "at least 0"),
-                                       (["--workers", "0"], "at least 1")])
+                                       (["--workers", "0"], "at least 1"),
+                                       (["--max-steps", "0"], "--max-steps must be at least 1")])
 def test_bad_values_are_refused_before_any_work(bad, says, tmp_path, capsys):
     main = runpy.run_path(str(ROOT / "pipelines" / "dagger.py"))["main"]
     with pytest.raises(SystemExit) as exit:
