@@ -137,6 +137,24 @@ def test_a_declined_check_near_the_goal_approaches_and_checks_again(world, house
     goal_depth = _goal_depth(sim, goal)
     moves = nav.approach_moves(_circle(sim, start), goal_depth, accepted=False)
     assert moves[-1] == (Action.LEFT, "check") and Action.STOP not in [a for a, _ in moves]
+    # a re-check does not drive again
+    assert nav.approach_moves(_circle(sim, start), goal_depth, False, drive=False) == []
+
+
+def test_a_check_at_the_goal_says_done_aligned_even_declined(world, house2_sim, house2_map):
+    sim, rng = house2_sim, np.random.default_rng(5)
+    nav = stub_navigator(world, approach=True)
+    goal = _nearby(house2_map, sim, rng, 0.6, 1.0)[0]
+    here = Pose2D(goal.x, goal.y, goal.yaw + math.radians(50))  # on the goal, turned away
+    for accepted, drive in ((True, True), (False, True), (False, False)):
+        moves = nav.approach_moves(_circle(sim, here), _goal_depth(sim, goal), accepted,
+                                   drive=drive)
+        assert moves[-1] == (Action.STOP, "align")
+        assert {phase for _, phase in moves} == {"align"}  # no drive: nowhere to go
+        sim.reset(here)
+        for action, _ in moves:
+            sim.step(action)
+        assert abs(math.degrees(math.remainder(sim.pose.yaw - goal.yaw, 2 * math.pi))) <= 10
 
 
 def test_the_approach_is_off_by_default_and_its_settings_are_checked():
@@ -154,16 +172,17 @@ def test_a_declined_check_over_approach_from_approaches_and_checks_once_more(wor
 
     calls = []
 
-    def approach_moves(self, depths, goal_depth, accepted):  # a stand-in drive (turns only)
-        calls.append((len(depths), goal_depth.shape[0], accepted))
-        return [(Action.LEFT, "approach")] * 2 + [(Action.LEFT, "check")]
+    def approach_moves(self, depths, goal_depth, accepted, drive):  # a stand-in drive (turns)
+        calls.append((len(depths), goal_depth.shape[0], accepted, drive))
+        return [(Action.LEFT, "approach")] * 2 + [(Action.LEFT, "check")] if drive else []
 
     monkeypatch.setattr(Navigator, "approach_moves", approach_moves)
     checker = ScriptedChecker([0.995] + [0.6] * 36 + [0.6] * 36, rest=0.0)
     actions, phases, nav = navigate(world, checker, limit=100, align=False, approach=True)
     assert phases[:36] == ["check"] * 36 and phases[36:38] == ["approach"] * 2
     assert phases[38:74] == ["check"] * 36 and phases[74] == "policy"
-    assert calls == [(36, PANORAMA_VIEWS, False)]  # the re-check declined: no second drive
+    # the re-check declined: asked for no second drive
+    assert calls == [(36, PANORAMA_VIEWS, False, True), (36, PANORAMA_VIEWS, False, False)]
     assert nav.checks == 2 and nav.check_means == [0.6, 0.6]
     # under approach_from, or without approach, a declined check goes straight back to the
     # policy
@@ -171,7 +190,7 @@ def test_a_declined_check_over_approach_from_approaches_and_checks_once_more(wor
         checker = ScriptedChecker([0.995] + [0.6] * 36, rest=0.0)
         phases = navigate(world, checker, limit=60, align=False, **config)[1]
         assert phases[36] == "policy"
-    assert len(calls) == 1
+    assert len(calls) == 2
 
 
 def test_the_report_counts_the_drives_and_where_the_last_one_left_the_robot():

@@ -25,7 +25,10 @@ With ``approach`` (pano's; off by default) a 360° check is followed by a drive 
 goal views' depth puts the goal (``approach.py``: the check's depth frames matched against the
 goal panorama's), when that match is trusted: an accepted check then says done there (aligned
 by the match's heading), a declined one whose mean is over ``approach_from`` checks again there
-(and does not approach a second time before the policy has driven on).
+(and does not approach a second time before the policy has driven on). A check whose match
+puts the robot within half a step of the goal says done where it stands, aligned, when it is
+accepted or its mean is over ``approach_from`` (a re-check included): there is nowhere to
+drive, and checking again from the same spot gives the same mean.
 """
 
 from __future__ import annotations
@@ -74,7 +77,7 @@ class NavigatorConfig:
     is trusted (pano's, not the paper's; module docstring)."""
     approach_from: float = 0.5
     """With ``approach``: mean P(at goal) over which a declined check still approaches, then
-    checks again."""
+    checks again, or, where its match puts the robot at the goal already, says done."""
 
     def __post_init__(self) -> None:
         if not isinstance(self.approach, bool) and self.approach not in (0, 1):
@@ -220,12 +223,13 @@ class Navigator(Agent):
             accepted = mean > self.config.check_accept
             self.probabilities, depths, rechecked = [], self.depths, self.rechecking
             self.depths, self.rechecking = [], False
-            if self.config.approach and (accepted or (mean > self.config.approach_from
-                                                      and not rechecked)):
-                moves = self.approach_moves(depths, observation[GOAL_DEPTH], accepted)
+            if self.config.approach and (accepted or mean > self.config.approach_from):
+                moves = self.approach_moves(depths, observation[GOAL_DEPTH], accepted,
+                                            drive=accepted or not rechecked)
                 if moves:
-                    self.pending, self.rechecking = moves[::-1], not accepted
-                    self.checks += not accepted
+                    self.pending = moves[::-1]
+                    self.rechecking = moves[-1] == (Action.LEFT, "check")
+                    self.checks += self.rechecking
                     return self.act(observation, info)
             if accepted:
                 return self.finish(current)
@@ -279,11 +283,12 @@ class Navigator(Agent):
         return [(Action.LEFT if degrees > 0 else Action.RIGHT, phase)] * count
 
     def approach_moves(self, depths: list[np.ndarray], goal_depth: np.ndarray,
-                       accepted: bool) -> list[tuple[Action, str]]:
+                       accepted: bool, drive: bool = True) -> list[tuple[Action, str]]:
         """The drive to where the check's depth frames put the goal: turn to it, go straight,
         then (accepted) align with the goal's first view and say done, or (declined) start
-        another check; none when the match is not trusted, the goal is under a step away or
-        the straight drive passes near anything the check saw."""
+        another check. Where the match puts the goal under half a step away: align and say
+        done. None when the match is not trusted, when the goal is farther and ``drive`` is
+        off (a re-check), or when the straight drive passes near anything the check saw."""
         robot = self.world.sim.robot
         here = check_points(depths, robot)
         found = match(here, goal_points(goal_depth, robot))
@@ -291,14 +296,17 @@ class Navigator(Agent):
             return []
         distance, bearing = found.goal_from_robot()
         forwards = round(distance / robot.forward_step)
-        turn = self.turning(math.degrees(bearing), "approach")
-        turned = robot.turn_step_deg * sum(1 if a == Action.LEFT else -1 for a, _ in turn)
-        if forwards == 0 or not path_clear(here, math.radians(turned),
+        moves: list[tuple[Action, str]] = []
+        turned = 0.0
+        if forwards:
+            moves = self.turning(math.degrees(bearing), "approach")
+            turned = robot.turn_step_deg * sum(1 if a == Action.LEFT else -1 for a, _ in moves)
+            if not drive or not path_clear(here, math.radians(turned),
                                            forwards * robot.forward_step, robot.radius):
-            return []
-        moves = turn + [(Action.FORWARD, "approach")] * forwards
-        if not accepted:
-            return [*moves, (Action.LEFT, "check")]
+                return []
+            moves += [(Action.FORWARD, "approach")] * forwards
+            if not accepted:
+                return [*moves, (Action.LEFT, "check")]
         heading = math.degrees(found.yaw) + turned  # left of the goal's first view
         align = self.turning(-heading, "align") if self.config.align else []
         return [*moves, *align, (Action.STOP, "align")]
