@@ -148,7 +148,8 @@ def build_parser() -> argparse.ArgumentParser:
                         "(pano's, not the paper's)")
     e.add_argument("--approach-from", type=float,
                    help="navigator, --approach: mean P(at goal) over which a declined check "
-                        "still approaches and checks again (default 0.5)")
+                        "still approaches and checks again, or says done where its match puts "
+                        "the robot at the goal (default 0.5)")
     e.add_argument("--models", help="models root (default: $PANO_MODELS_HOME, else "
                                     "~/.cache/pano/models)")
     e.add_argument("--policy", help="a LeRobot policy folder, for --agent lerobot")
