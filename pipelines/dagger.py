@@ -22,6 +22,8 @@ A round ``r`` (under ``<out>/round-<r>/``):
 4. ``eval/``: that policy, LOC and no-LOC, on the test episodes every round shares (round 0's,
    evaluated under ``--evals``). ``--approach`` adds a no-LOC run with ``pano-policy eval
    --approach`` to every round, round 0's included (pano's final approach, not the paper's).
+   ``--evaluate last`` evaluates the last round only (each round's evaluations cost about
+   what its rollouts do); the report gives every round's policy accuracy either way.
 
 Every step finds its output when it is there, so a stopped run started again goes on from
 where it was. Longer than a shell allows? ``nohup python pipelines/dagger.py --env house1 >
@@ -42,7 +44,7 @@ from pano_policy.cli import main as policy_main
 from pano_policy.evaluation.agents import AgentSpec
 from pano_policy.evaluation.harness import WorldArgs
 from pano_policy.evaluation.report import markdown_table, write_text
-from pano_policy.evaluation.run import EvalRequest, eval_home
+from pano_policy.evaluation.run import EvalRequest, episode_set, eval_home
 from pano_policy.navigator.navigator import NavigatorConfig
 from pano_policy.training import dagger
 from pano_policy.training.run import METRICS, Request, load_autoencoder, models_home, train
@@ -71,6 +73,11 @@ def run_folder(evals: Path, env: str, variant: str, config: tuple = ()) -> Path:
 def navigator_config(args: argparse.Namespace) -> tuple:
     """The overrides of the navigator's defaults every run of the pipeline gets."""
     return (("unstick_turns", args.unstick_turns),) if args.unstick_turns else ()
+
+
+def evaluated(args: argparse.Namespace, r: int, folder: Path) -> Path | None:
+    """Where round ``r``'s evaluations go, or None where ``--evaluate`` skips it."""
+    return folder if args.evaluate == "every" or r == args.rounds else None
 
 
 def flags(config: tuple) -> list[str]:
@@ -107,6 +114,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--approach", action="store_true",
                    help="evaluate every round's no-LOC navigator with --approach too (pano's "
                         "final approach, not the paper's)")
+    p.add_argument("--evaluate", choices=("every", "last"), default="every",
+                   help="whose navigator is evaluated on the test episodes: every round's, "
+                        "round 0's included (default), or the last round's only")
     p.add_argument("--episodes", type=int, default=400, help="test episodes (default 400)")
     p.add_argument("--preset", default="default", help="tiny, default or paper")
     p.add_argument("--workers", type=int, help="evaluation workers (default: every core)")
@@ -142,16 +152,18 @@ def main(argv: list[str] | None = None) -> int:
     nav = navigator_config(args)
     policy(["train", "--model", "all", *common, "--preset", args.preset, "--out",
             str(args.models), *quiet], log)
-    test_file = EvalRequest(env, args.data, out=args.evals, episodes=args.episodes,
-                            step_limit=args.max_steps).default_episode_file()
-    rows = {0: {"models": args.models, "evals": args.evals, "visits": 0}}
-    for _, variant, config in evaluations(args):
+    # the test episodes every round shares, made here (under --evals) when none is there yet
+    world, visits = WorldArgs(args.data, env).open(), []
+    test_file, _ = episode_set(EvalRequest(env, args.data, out=args.evals,
+                                           episodes=args.episodes, step_limit=args.max_steps,
+                                           progress=not args.no_progress), world)
+    rows = {0: {"models": args.models, "evals": evaluated(args, 0, args.evals), "visits": 0}}
+    for _, variant, config in evaluations(args) if rows[0]["evals"] else ():
         policy(["eval", *common, "--models", str(args.models), "--out", str(args.evals),
                 "--episodes", str(args.episodes), "--variant", variant, *evals, *flags(config),
                 *quiet], log)
     autoencoder_folder = model_folder(args.models, env, "pano_autoencoder")
     autoencoder, autoencoder_sha256 = load_autoencoder(autoencoder_folder)
-    world, visits = WorldArgs(args.data, env).open(), []
     stop = (() if args.stop_radius == NavigatorConfig.loc_radius
             else (("loc_radius", args.stop_radius),))
     for r in range(1, args.rounds + 1):
@@ -181,13 +193,13 @@ def main(argv: list[str] | None = None) -> int:
         print(f"== round {r}: train the policy on the trajectories and {len(visits)} "
               "round(s) of visits", file=sys.stderr, flush=True)
         train(request)
-        for _, variant, config in evaluations(args):
+        rows[r] = {"models": models, "evals": evaluated(args, r, here / "eval")}
+        for _, variant, config in evaluations(args) if rows[r]["evals"] else ():
             policy(["eval", *common, "--models", str(models), "--out", str(here / "eval"),
                     "--episode-file", str(test_file), "--variant", variant, *evals,
                     *flags(config), *quiet], log)
-        rows[r] = {"models": models, "evals": here / "eval",
-                   "visits": sum(dagger.load(v, autoencoder_sha256).meta["visits"]
-                                 for v in visits)}
+        rows[r]["visits"] = sum(dagger.load(v, autoencoder_sha256).meta["visits"]
+                                for v in visits)
     report(args, rows, log)
     return 0
 
@@ -198,13 +210,13 @@ def report(args: argparse.Namespace, rows: dict[int, dict], log: list[str]) -> N
     lines = ["| round | visits trained on | policy accuracy (test goals) |", "|---|---|---|"]
     for r, row in rows.items():
         nav = json.loads((model_folder(row["models"], env, "pano_nav") / METRICS).read_text())
+        runs = evaluations(args) if row["evals"] else []
         results[r] = {name: json.loads((run_folder(row["evals"], env, variant, config)
                                         / "results.json").read_text())
-                      for name, variant, config in evaluations(args)}
+                      for name, variant, config in runs}
         results[r]["policy_accuracy"] = nav["test"]["test_accuracy"]
         lines.append(f"| {r} | {row['visits']:,} | {nav['test']['test_accuracy']:.3f} |")
-        table += [(f"round {r}, {name}", results[r][name]["summary"])
-                  for name, _, _ in evaluations(args)]
+        table += [(f"round {r}, {name}", results[r][name]["summary"]) for name, _, _ in runs]
     text = [f"# DAgger, {env}, preset {args.preset}\n",
             f"Round 0 is the policy trained on the expert trajectories alone; round r adds the "
             f"states the policy of round r - 1 reached in {args.rollouts} rollouts to training "
@@ -216,6 +228,8 @@ def report(args: argparse.Namespace, rows: dict[int, dict], log: list[str]) -> N
                if args.unstick_turns else "")
             + (" The no-loc, approach rows add pano's final approach to the no-LOC navigator "
                "(--approach, not the paper's; docs/evaluation.md)." if args.approach else "")
+            + (f" Only round {args.rounds}'s navigator was evaluated (--evaluate last)."
+               if args.evaluate == "last" else "")
             + "\n", *lines, "", markdown_table(table, env),
             "## Commands\n", "```", *log, "```"]
     write_text(args.out / "dagger.md", "\n".join(text) + "\n")

@@ -15,6 +15,7 @@ import pytest
 
 from pano_dataset.expert.goals import Goal
 from pano_dataset.expert.trajectories import NO_LABEL, expert_actions, expert_trajectories
+from pano_dataset.hashing import file_sha256
 from pano_dataset.sim.actions import Action
 from pano_dataset.sim.pose import Pose2D
 from pano_policy.evaluation.episodes import EpisodeSet
@@ -111,9 +112,19 @@ def test_a_dagger_round_trains_on_the_visits_and_is_evaluated_beside_round_0(tin
                 "| raw: encode, batches of 256 |",
                 "labels the same on every worker count: True"):
         assert row in printed
-    again = _dagger(data, models, tmp_path)
+    # again, evaluating the last round only, with the test episodes gone: they are made
+    # anew (the same file), round 1's evaluations are up to date, round 0 is not evaluated
+    test_file = tmp_path / "evals" / "house2" / "episodes-fresh-1-seed0-limit25.json.gz"
+    made = file_sha256(test_file)
+    test_file.unlink()
+    again = _dagger(data, models, tmp_path, "--evaluate", "last")
     assert again.returncode == 0, again.stderr[-3000:]
-    assert (again.stdout + again.stderr).count("up to date") >= 8
+    assert file_sha256(test_file) == made
+    assert (again.stdout + again.stderr).count("up to date") >= 6
+    assert f"--out {tmp_path / 'evals'} " not in again.stderr
+    report = (tmp_path / "out" / "dagger.md").read_text()
+    assert "| round 0, loc |" not in report and "| round 1, no-loc |" in report
+    assert "| 0 | 0 |" in report and "(--evaluate last)" in report
     # the starting models are untouched: round 1 trained into its own folder
     assert "dagger" not in json.loads((models / "pano" / "house2-pano_nav" / "training.json")
                                       .read_text())

@@ -113,6 +113,9 @@ def test_episodes_have_drivable_starts_fresh_goals_and_round_trip(world, tmp_pat
     path = tmp_path / "episodes.json.gz"
     episodes.save(path)
     assert EpisodeSet.load(path) == episodes
+    # the same episodes, saved again elsewhere, are the same bytes (runs are keyed by them)
+    episodes.save(tmp_path / "again" / "other.json.gz")
+    assert (tmp_path / "again" / "other.json.gz").read_bytes() == path.read_bytes()
     data = json.loads(gzip.decompress(path.read_bytes()))
     first = data["episodes"][0]
     # Habitat's PointNav fields, nothing else at the top of an episode

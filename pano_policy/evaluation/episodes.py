@@ -148,8 +148,11 @@ class EpisodeSet:
         path.parent.mkdir(parents=True, exist_ok=True)
 
         def write(tmp: str) -> None:
-            with gzip.open(tmp, "wt", encoding="utf-8") as f:
-                json.dump(data, f)
+            # no name or time in the gzip header: the same episodes give the same file bytes
+            # (an evaluation is keyed by the file's hash, so a set made again resumes it)
+            with open(tmp, "wb") as raw, gzip.GzipFile(fileobj=raw, mode="wb", filename="",
+                                                       mtime=0) as f:
+                f.write(json.dumps(data).encode("utf-8"))
         atomic_write(path, write)
 
     @classmethod
