@@ -50,7 +50,8 @@ def cmd_eval(args: argparse.Namespace) -> int:
                                                       ("loc_radius", args.loc_radius),
                                                       ("unstick_turns", args.unstick_turns),
                                                       ("approach", args.approach or None),
-                                                      ("approach_from", args.approach_from))
+                                                      ("approach_from", args.approach_from),
+                                                      ("guard", args.guard or None))
                                   if v is not None))
     request = EvalRequest(
         env=args.env, data=Path(args.data or lerobot_home() / "pano"), agent=spec,
@@ -150,6 +151,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="navigator, --approach: mean P(at goal) over which a declined check "
                         "still approaches and checks again, or says done where its match puts "
                         "the robot at the goal (default 0.5)")
+    e.add_argument("--guard", action="store_true",
+                   help="navigator: turn instead of a forward that the current depth frame "
+                        "shows blocked (pano's, not the paper's)")
     e.add_argument("--models", help="models root (default: $PANO_MODELS_HOME, else "
                                     "~/.cache/pano/models)")
     e.add_argument("--policy", help="a LeRobot policy folder, for --agent lerobot")

@@ -49,7 +49,7 @@ def raw_plans(world, episodes: EpisodeSet, records: dict, geodesic: bool) -> flo
         goal = episodes.episodes[k].goal
         planner = GoalPlanner(world.navmap, (goal.x, goal.y), world.planner)
         for p, code in zip(record.poses[:-1], record.phases, strict=True):
-            if code == dagger.POLICY:
+            if code in dagger.POLICY:
                 with suppress(ValueError):  # off the free space: labelled NO_LABEL
                     planner.plan([(p[0], p[1])], geodesic=geodesic)
     return time.perf_counter() - start

@@ -103,6 +103,13 @@ class StubPolicy:
         return torch.tensor([[0.0, 1.0, 0.0]])
 
 
+class ForwardPolicy(StubPolicy):
+    """Drives forward whatever it sees (left its likelier turn)."""
+
+    def step_embeddings(self, current, goal=None):
+        return torch.tensor([[2.0, 1.0, 0.0]])
+
+
 class ScriptedChecker:
     """P(at goal) from a script, then ``rest``."""
 
@@ -113,22 +120,23 @@ class ScriptedChecker:
         return torch.tensor([self.script.pop(0) if self.script else self.rest])
 
 
-def stub_navigator(world, checker=None, **config):
-    """The no-loc navigator on the stand-ins (``config``: ``NavigatorConfig``'s fields)."""
+def stub_navigator(world, checker=None, policy=None, **config):
+    """The no-loc navigator on the stand-ins (``policy``: ``StubPolicy`` unless given;
+    ``config``: ``NavigatorConfig``'s fields)."""
     from pano_policy.evaluation.agents import AgentSpec
     from pano_policy.navigator import Navigator, NavigatorConfig
 
     return Navigator(AgentSpec(variant="no-loc"), world, NavigatorConfig(**config),
-                     policy=StubPolicy(), goal_checker=checker or ScriptedChecker([]))
+                     policy=policy or StubPolicy(), goal_checker=checker or ScriptedChecker([]))
 
 
-def navigate(world, checker, limit=200, **config):
+def navigate(world, checker, limit=200, policy=None, **config):
     """One no-loc episode (seed 1) of the navigator on the stand-ins: (actions, phases,
     navigator)."""
     from pano_policy.evaluation import ImageNavEnv
 
     env = ImageNavEnv("house2", world=world, step_limit=limit)
-    nav = stub_navigator(world, checker, **config)
+    nav = stub_navigator(world, checker, policy, **config)
     obs, info = env.reset(seed=1)
     nav.reset(obs, info)
     phases, actions = [], []

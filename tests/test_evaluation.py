@@ -6,16 +6,18 @@ navigator agents on a tiny build: results, resume, bad input."""
 import gzip
 import json
 import math
+import runpy
 import shutil
 import subprocess
 import sys
 import time
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 import pytest
 import torch
-from helpers import ScriptedChecker, alive, children, navigate, stub_navigator
+from helpers import ForwardPolicy, ScriptedChecker, alive, children, navigate, stub_navigator
 from helpers import one_line_error as _one_line_error
 
 from pano_dataset.errors import PanoError
@@ -28,6 +30,9 @@ from pano_policy.evaluation.episodes import (
     pose_from_habitat,
 )
 from pano_policy.evaluation.metrics import Outcome, summarize
+from pano_policy.navigator import NavigatorConfig
+
+ROOT = Path(__file__).resolve().parents[1]
 
 
 def one_line_error(capsys, args, *needles):
@@ -213,6 +218,23 @@ def test_a_policy_turning_in_place_draws_its_actions_until_it_drives_forward(wor
         since_forward = 0 if a == Action.FORWARD else since_forward + 1
 
 
+def test_the_guard_turns_instead_of_driving_into_what_the_camera_sees(world):
+    never = ScriptedChecker([], rest=0.0)
+    # a policy that only drives forward hits a wall well before the step limit ...
+    plain, phases, _ = navigate(world, never, limit=200, policy=ForwardPolicy())
+    assert len(plain) < 200 and set(plain) == {Action.FORWARD} and "guard" not in phases
+    # ... with the guard it turns (its likelier way) where the depth shows that wall, by the
+    # forward that hit it at the latest, and drives on past it
+    actions, phases, _ = navigate(world, never, limit=200, policy=ForwardPolicy(), guard=True)
+    first = phases.index("guard")
+    assert first < len(plain) and actions[:first] == plain[:first]
+    assert len(actions) > len(plain) + 10 and actions[first:].count(Action.FORWARD) > 10
+    assert {a for a, phase in zip(actions, phases, strict=True) if phase == "guard"} == {
+        Action.LEFT}
+    with pytest.raises(PanoError, match="guard must be true or false"):
+        NavigatorConfig(guard=2)
+
+
 @pytest.mark.parametrize("view, turns, way", [(0, 0, None), (2, 9, Action.RIGHT),
                                              (6, 9, Action.LEFT), (1, 4, Action.RIGHT)])
 def test_alignment_turns_back_to_the_first_goal_view(world, view, turns, way):
@@ -255,7 +277,17 @@ def test_the_expert_succeeds_and_the_random_agent_does_not(tiny_build, tmp_path,
     assert result["episodes"]["file"] == random["episodes"]["file"]
     assert random["command"].startswith("pano-policy eval --env house2") and random[
         "command"].endswith("--agent random --episodes 5")  # as run, in-process here
+    # pipelines/collisions.py on the random run: a row for its colliding forwards, one for a
+    # sample of the others; a folder that is no run is refused in one line
+    probe = runpy.run_path(str(ROOT / "pipelines" / "collisions.py"))["main"]
     capsys.readouterr()
+    assert probe(["--run", str(tmp_path / "house2" / "random"), "--data", str(data),
+                  "--sample", "3"]) == 0
+    collided = round(random["summary"]["collision_rate"]["value"] * 5)
+    rows = capsys.readouterr().out
+    assert f"| that collided | {collided} | " in rows and " | 3 | " in rows.splitlines()[-1]
+    with pytest.raises(SystemExit, match="not a finished evaluation run"):
+        probe(["--run", str(tmp_path), "--data", str(data)])
     assert _eval(data, tmp_path, "--agent", "expert", "--episodes", "5") == 0
     assert "up to date" in capsys.readouterr().err
 
@@ -379,3 +411,17 @@ def test_the_evaluation_benchmark_runs_on_a_tiny_build(tiny_models, capsys):
                        "--variant", "loc"]) == 0
     out = capsys.readouterr().out
     assert "| torch threads | render + encode frames/s |" in out and "peak RSS" in out
+
+
+def test_the_report_counts_the_guards_turns_and_how_those_episodes_ended():
+    from pano_policy.evaluation.harness import Record
+    from pano_policy.evaluation.report import guard_turns
+
+    def record(k, phases, done=True, collided=False):
+        return Record(outcome(k, done=done, collided=collided, steps=len(phases)),
+                      [0.0, 0.0, 0.0], [[1.0, 0.0, 0.0]] * (len(phases) + 1), phases)
+
+    records = [record(0, "ppggpa"), record(1, "pgp", done=False, collided=True),
+               record(2, "pppa"), record(3, "pgpgpg", done=False)]
+    assert "| 3 of 4 | 6 | 1 | 1 |" in guard_turns(records)
+    assert guard_turns(records[2:3]) == ""

@@ -28,7 +28,7 @@ from pano_policy.evaluation.episodes import EpisodeSet
 from pano_policy.evaluation.metrics import Outcome
 
 RUN, RECORDS, RESULTS = "run.json", "episodes.jsonl", "results.json"
-PHASE_CODES = {"policy": "p", "check": "c", "align": "a", "approach": "m"}
+PHASE_CODES = {"policy": "p", "check": "c", "align": "a", "approach": "m", "guard": "g"}
 TORCH_THREADS = 1  # per worker: one frame at a time gains nothing from more (docs/benchmarks.md)
 
 

@@ -89,6 +89,21 @@ def final_approach(records: list) -> str:
             f"| {crashed} |\n")
 
 
+def guard_turns(records: list) -> str:
+    """The navigator's depth guard (``--guard``) as a Markdown table: the episodes where it
+    turned instead of a forward, its turns, and how those episodes ended; empty when it never
+    turned."""
+    code = PHASE_CODES["guard"]
+    guarded = [r for r in records if code in r.phases]
+    if not guarded:
+        return ""
+    return ("| depth guard: episodes it turned in | turns | of those episodes, successes | "
+            "collisions |\n|---|---|---|---|\n"
+            f"| {len(guarded)} of {len(records)} | {sum(r.phases.count(code) for r in guarded)} "
+            f"| {sum(r.outcome.success for r in guarded)} "
+            f"| {sum(r.outcome.collided for r in guarded)} |\n")
+
+
 def write_csv(path: Path, records: list) -> None:
     rows = [r.outcome.to_dict() for r in records]
 
@@ -192,7 +207,8 @@ def write_report(folder: Path, result: dict, records: list, navmap) -> None:
               f"{result['throughput']['episodes_per_min']:.1f} episodes/min "
               f"({result['workers']} workers).\n\n"
             + by_nearest_goal(records)
-            + (f"\n{table}" if (table := final_approach(records)) else "")
+            + "".join(f"\n{table}" for table in (final_approach(records), guard_turns(records))
+                      if table)
             + "\n![trajectories](trajectories.png)\n")
     write_text(folder / "results.md", text)
     trajectory_plots(folder, navmap, records, f"{result['env']}: {result['agent_tag']}")

@@ -121,6 +121,13 @@ def path_clear(points: np.ndarray, heading: float, length: float, radius: float)
     return bool((nearest > reach).all())
 
 
+def step_blocked(depth_mm: np.ndarray, robot: RobotConfig) -> bool:
+    """Whether one forward step from where ``depth_mm`` (one frame) was taken would pass
+    within the robot's radius + ``PATH_MARGIN`` of anything it shows (the depth guard)."""
+    return not path_clear(plan_points(depth_mm, 0.0, robot), 0.0, robot.forward_step,
+                          robot.radius)
+
+
 def match(robot_points: np.ndarray, goal_points: np.ndarray) -> Match | None:
     """The rigid motion laying ``robot_points`` (robot frame) on ``goal_points`` (goal frame)
     best, within ``MAX_SHIFT`` of the goal, scoring at most ``POINTS`` of the robot's (evenly

@@ -29,6 +29,12 @@ by the match's heading), a declined one whose mean is over ``approach_from`` che
 puts the robot within half a step of the goal says done where it stands, aligned, when it is
 accepted or its mean is over ``approach_from`` (a re-check included): there is nowhere to
 drive, and checking again from the same spot gives the same mean.
+
+With ``guard`` (pano's; off by default) a policy ``forward`` whose 0.1 m the current depth frame
+shows blocked (``approach.path_clear``: a point it sees within the robot's radius and a margin
+of the step) becomes the policy's likelier turn: a collision ends an episode, and the camera
+sees most walls it is about to hit. Those turns are the ``guard`` phase and count as the
+policy's turns in place (``unstick_turns``).
 """
 
 from __future__ import annotations
@@ -46,7 +52,13 @@ from pano_dataset.sim.actions import Action
 from pano_dataset.sim.simulator import PANORAMA_VIEWS
 from pano_policy.evaluation.agents import Agent, AgentSpec, register_agent
 from pano_policy.evaluation.env import DEPTH, GOAL_DEPTH, GOAL_RGB, RGB
-from pano_policy.navigator.approach import check_points, goal_points, match, path_clear
+from pano_policy.navigator.approach import (
+    check_points,
+    goal_points,
+    match,
+    path_clear,
+    step_blocked,
+)
 
 VARIANTS = ("no-loc", "loc", "policy-done")
 DONE_POLICY = "5h8g-done"  # the pano_nav variant with a done output
@@ -78,10 +90,15 @@ class NavigatorConfig:
     approach_from: float = 0.5
     """With ``approach``: mean P(at goal) over which a declined check still approaches, then
     checks again, or, where its match puts the robot at the goal already, says done."""
+    guard: bool = False
+    """Turn instead of a policy forward that the current depth frame shows blocked (pano's,
+    not the paper's; module docstring)."""
 
     def __post_init__(self) -> None:
-        if not isinstance(self.approach, bool) and self.approach not in (0, 1):
-            raise PanoError(f"approach must be true or false, got {self.approach!r}")
+        for name in ("approach", "guard"):
+            value = getattr(self, name)
+            if not isinstance(value, bool) and value not in (0, 1):
+                raise PanoError(f"{name} must be true or false, got {value!r}")
         for name in ("check_trigger", "check_accept", "approach_from"):
             value = getattr(self, name)
             if not isinstance(value, (int, float)) or not 0.0 <= value < 1.0:
@@ -248,6 +265,10 @@ class Navigator(Agent):
                 and self.p_goal(current) > self.config.check_trigger):
             self.phase, self.checks = "check", self.checks + 1
             return int(Action.LEFT)
+        if (action == Action.FORWARD and self.config.guard
+                and step_blocked(observation[DEPTH], self.world.sim.robot)):
+            left = logits[0][Action.LEFT] >= logits[0][Action.RIGHT]
+            action, self.phase = (Action.LEFT if left else Action.RIGHT), "guard"
         self.turns = self.turns + 1 if action in (Action.LEFT, Action.RIGHT) else 0
         return int(action)
 

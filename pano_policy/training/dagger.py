@@ -47,7 +47,9 @@ STOP_RADIUS = 0.2
 """Metres: the rollouts' LOC stop. Within 0.2 m rather than the 0.5 m success radius, so the
 policy is labelled in the last half metre too, where the no-LOC robot checks: on house1 one
 round gave no-LOC 0.637 against 0.573 at 0.5 m, half the collisions (docs/results.md)."""
-POLICY = PHASE_CODES["policy"]
+POLICY = frozenset((PHASE_CODES["policy"], PHASE_CODES["guard"]))
+"""Phase codes of the poses where the policy chose (the guard's turns replace its forward
+there, and its frame entered the policy's history)."""
 
 
 @dataclass(frozen=True)
@@ -110,7 +112,7 @@ def label_visits(world, episodes: EpisodeSet, records: dict, workers: int = 1,
             raise PanoError("DAgger rollouts drive to the goal set's goals (--goals train); "
                             f"episode {k} has a fresh goal")
         at = [Pose2D(*p) for p, code in zip(record.poses[:-1], record.phases, strict=True)
-              if code == POLICY]
+              if code in POLICY]
         if not at:
             continue
         poses.append(np.array([(p.x, p.y, p.yaw) for p in at], np.float32))
