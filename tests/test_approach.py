@@ -50,10 +50,10 @@ def test_a_flat_wall_lies_flat_on_the_plan_without_floor_or_ceiling():
 
 def test_a_drive_is_clear_only_when_nothing_seen_lies_near_its_line():
     wall = np.array([[1.0, y] for y in np.linspace(-1, 1, 41)])  # 1 m ahead, across the way
-    assert not path_clear(wall, 0.0, 1.5, 0.2)  # straight through it
-    assert path_clear(wall, 0.0, 0.7, 0.2)  # stops 0.3 m short of it: 0.25 needed
-    assert not path_clear(wall, 0.0, 0.8, 0.2)
-    assert path_clear(wall, math.pi, 1.5, 0.2)  # away from it
+    assert not path_clear(wall, 0.0, 1.5, 0.25)  # straight through it
+    assert path_clear(wall, 0.0, 0.7, 0.25)  # stops 0.3 m short of it: 0.25 needed
+    assert not path_clear(wall, 0.0, 0.8, 0.25)
+    assert path_clear(wall, math.pi, 1.5, 0.25)  # away from it
 
 
 def _circle(sim, pose: Pose2D) -> list[np.ndarray]:
@@ -127,6 +127,35 @@ def test_an_accepted_check_drives_to_the_goal_faces_its_first_view_and_stops(
         assert not sim.step(action).collided
     assert sim.pose.distance_to(goal) < min(0.25, start.distance_to(goal) / 2)
     assert abs(math.degrees(math.remainder(sim.pose.yaw - goal.yaw, 2 * math.pi))) <= 10
+
+
+def test_a_drive_reaches_a_goal_as_near_a_wall_as_the_navigation_map_allows(
+        world, house2_sim, house2_map):
+    # the map keeps the robot's centre radius + MARGIN (0.30 m) off anything: a goal 0.303 m
+    # from a wall is free, and the drive to it is tested on the check's own points, unthinned
+    # (thinned to 5 cm squares they lie up to 3.5 cm off, and once refused such drives)
+    sim, robot, rng = house2_sim, house2_sim.robot, np.random.default_rng(11)
+    goal = next(g for g in iter(lambda: house2_map.sample_poses(rng, 1)[0], None)
+                if 0.30 <= house2_map.clearance_at(g.x, g.y) < 0.32)
+    while True:
+        d, a = rng.uniform(0.6, 1.0), rng.uniform(-math.pi, math.pi)
+        start = Pose2D(goal.x + d * math.cos(a), goal.y + d * math.sin(a),
+                       float(rng.uniform(-math.pi, math.pi)))
+        if house2_map.is_free(start.x, start.y) and not sim.collides(start):
+            break
+    frames = _circle(sim, start)
+    moves = stub_navigator(world, approach=True).approach_moves(frames, _goal_depth(sim, goal),
+                                                                accepted=True)
+    forwards = [a for a, phase in moves if phase == "approach" and a == Action.FORWARD]
+    assert forwards and moves[-1] == (Action.STOP, "align")
+    turns = [a for a, phase in moves if phase == "approach" and a != Action.FORWARD]
+    turned = robot.turn_step * (turns.count(Action.LEFT) - turns.count(Action.RIGHT))
+    thinned = check_points(frames, robot)  # what the drive was once tested on: refused
+    assert not path_clear(thinned, turned, len(forwards) * robot.forward_step, robot.radius + 0.05)
+    sim.reset(start)
+    for action, _ in moves:
+        assert not sim.step(action).collided
+    assert sim.pose.distance_to(goal) < 0.25
 
 
 def test_a_declined_check_near_the_goal_approaches_and_checks_again(world, house2_sim,

@@ -19,6 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import ndimage
 
+from pano_dataset.sim.navmap import MARGIN
 from pano_dataset.sim.pose import Pose2D
 from pano_dataset.sim.robot import RobotConfig
 from pano_dataset.sim.simulator import panorama_poses
@@ -45,8 +46,12 @@ MAX_SHIFT = 1.5
 MIN_INLIERS = 0.5
 """Fraction of inliers under which a match is not trusted."""
 COARSE_DEG, COARSE_SHIFT = 5.0, 4  # degrees; grid cells (10 cm)
-PATH_MARGIN = 0.05
-"""Metres beyond the robot's radius that the drive keeps from every point it saw."""
+DRIVE_MARGIN = MARGIN
+"""Metres beyond the robot's radius that the drive keeps from every point the check saw: the
+navigation map's own margin, so a drive may reach any goal or start the map holds free."""
+GUARD_MARGIN = 0.05
+"""Metres beyond the robot's radius that the depth guard keeps the next step from every point
+of the current frame."""
 
 
 @dataclass(frozen=True)
@@ -89,19 +94,22 @@ def plan_points(depth_mm: np.ndarray, yaw: float, robot: RobotConfig) -> np.ndar
     return np.stack([c * ahead - s * left, s * ahead + c * left], axis=1)
 
 
-def circle_points(depths: list[np.ndarray], yaws: list[float], robot: RobotConfig
-                  ) -> np.ndarray:
-    """The frames' points together, thinned to one per ``THIN`` square."""
+def circle_points(depths: list[np.ndarray], yaws: list[float], robot: RobotConfig,
+                  thin: bool = True) -> np.ndarray:
+    """The frames' points together, thinned to one per ``THIN`` square (``thin``: the
+    matcher's; a thinned point lies up to 3.5 cm off, more than ``DRIVE_MARGIN``)."""
     points = np.concatenate([plan_points(d, a, robot) for d, a in zip(depths, yaws, strict=True)])
-    if not len(points):
+    if not thin or not len(points):
         return points
     return np.unique(np.floor(points / THIN), axis=0) * THIN + THIN / 2
 
 
-def check_points(depths: list[np.ndarray], robot: RobotConfig) -> np.ndarray:
+def check_points(depths: list[np.ndarray], robot: RobotConfig, thin: bool = True
+                 ) -> np.ndarray:
     """The points of a 360° check's frames (frame k after k + 1 left turns), in the frame of
     the heading the check started from."""
-    return circle_points(depths, [robot.turn_step * (k + 1) for k in range(len(depths))], robot)
+    return circle_points(depths, [robot.turn_step * (k + 1) for k in range(len(depths))], robot,
+                         thin)
 
 
 def goal_points(goal_depth: np.ndarray, robot: RobotConfig) -> np.ndarray:
@@ -110,22 +118,21 @@ def goal_points(goal_depth: np.ndarray, robot: RobotConfig) -> np.ndarray:
     return circle_points(list(goal_depth), yaws, robot)
 
 
-def path_clear(points: np.ndarray, heading: float, length: float, radius: float) -> bool:
+def path_clear(points: np.ndarray, heading: float, length: float, reach: float) -> bool:
     """Whether a straight drive of ``length`` metres facing ``heading`` (radians, robot frame)
-    keeps ``radius`` + ``PATH_MARGIN`` from every one of ``points`` (robot frame)."""
+    keeps more than ``reach`` metres from every one of ``points`` (robot frame)."""
     c, s = math.cos(heading), math.sin(heading)
     along = c * points[:, 0] + s * points[:, 1]
     across = -s * points[:, 0] + c * points[:, 1]
-    reach = radius + PATH_MARGIN
     nearest = np.hypot(np.clip(along, 0.0, length) - along, across)
     return bool((nearest > reach).all())
 
 
 def step_blocked(depth_mm: np.ndarray, robot: RobotConfig) -> bool:
     """Whether one forward step from where ``depth_mm`` (one frame) was taken would pass
-    within the robot's radius + ``PATH_MARGIN`` of anything it shows (the depth guard)."""
+    within the robot's radius + ``GUARD_MARGIN`` of anything it shows (the depth guard)."""
     return not path_clear(plan_points(depth_mm, 0.0, robot), 0.0, robot.forward_step,
-                          robot.radius)
+                          robot.radius + GUARD_MARGIN)
 
 
 def match(robot_points: np.ndarray, goal_points: np.ndarray) -> Match | None:

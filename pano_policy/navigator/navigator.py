@@ -53,6 +53,7 @@ from pano_dataset.sim.simulator import PANORAMA_VIEWS
 from pano_policy.evaluation.agents import Agent, AgentSpec, register_agent
 from pano_policy.evaluation.env import DEPTH, GOAL_DEPTH, GOAL_RGB, RGB
 from pano_policy.navigator.approach import (
+    DRIVE_MARGIN,
     check_points,
     goal_points,
     match,
@@ -322,8 +323,10 @@ class Navigator(Agent):
         if forwards:
             moves = self.turning(math.degrees(bearing), "approach")
             turned = robot.turn_step_deg * sum(1 if a == Action.LEFT else -1 for a, _ in moves)
-            if not drive or not path_clear(here, math.radians(turned),
-                                           forwards * robot.forward_step, robot.radius):
+            seen = check_points(depths, robot, thin=False)
+            if not drive or not path_clear(seen, math.radians(turned),
+                                           forwards * robot.forward_step,
+                                           robot.radius + DRIVE_MARGIN):
                 return []
             moves += [(Action.FORWARD, "approach")] * forwards
             if not accepted:
