@@ -13,7 +13,6 @@ recall on the first row and a low rate on the second say the guard would help th
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
 
@@ -22,7 +21,7 @@ import numpy as np
 from pano_dataset.build.config import lerobot_home
 from pano_dataset.errors import PanoError
 from pano_dataset.sim.pose import Pose2D
-from pano_policy.evaluation.harness import PHASE_CODES, RECORDS, RESULTS, WorldArgs, read_records
+from pano_policy.evaluation.harness import PHASE_CODES, open_run
 from pano_policy.navigator.approach import step_blocked
 
 SEED_STREAM = 23  # seed stream of the sample of forwards that did not collide
@@ -52,13 +51,10 @@ def main(argv: list[str] | None = None) -> int:
     if args.sample < 1:
         p.error(f"--sample must be at least 1, got {args.sample}")
     try:
-        env = json.loads((args.run / RESULTS).read_text())["env"]
-        records = read_records(args.run / RECORDS)
-        world = WorldArgs(args.data, env).open()
-    except (OSError, ValueError, KeyError) as exc:
-        sys.exit(f"collisions: {args.run} is not a finished evaluation run ({exc})")
+        records, world = open_run(args.run, args.data)
     except PanoError as exc:
         sys.exit(f"collisions: {exc}")
+    env = world.env
     hit, moved = forwards(records)
     rng = np.random.default_rng([args.seed, SEED_STREAM])
     sample = [moved[k] for k in rng.choice(len(moved), min(args.sample, len(moved)),

@@ -2,6 +2,8 @@
 the truth in house2, and the navigator's drive to where the match puts the goal."""
 
 import math
+import runpy
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -11,6 +13,8 @@ from pano_dataset.sim.actions import Action
 from pano_dataset.sim.pose import Pose2D
 from pano_dataset.sim.robot import RobotConfig
 from pano_dataset.sim.simulator import PANORAMA_VIEWS
+from pano_policy.evaluation.harness import Record
+from pano_policy.evaluation.metrics import Outcome
 from pano_policy.navigator.approach import (
     RANGE,
     Match,
@@ -20,6 +24,8 @@ from pano_policy.navigator.approach import (
     path_clear,
     plan_points,
 )
+
+ROOT = Path(__file__).resolve().parents[1]
 
 
 def test_the_goal_lies_where_the_robots_pose_in_the_goal_frame_says():
@@ -129,20 +135,26 @@ def test_an_accepted_check_drives_to_the_goal_faces_its_first_view_and_stops(
     assert abs(math.degrees(math.remainder(sim.pose.yaw - goal.yaw, 2 * math.pi))) <= 10
 
 
-def test_a_drive_reaches_a_goal_as_near_a_wall_as_the_navigation_map_allows(
-        world, house2_sim, house2_map):
-    # the map keeps the robot's centre radius + MARGIN (0.30 m) off anything: a goal 0.303 m
-    # from a wall is free, and the drive to it is tested on the check's own points, unthinned
-    # (thinned to 5 cm squares they lie up to 3.5 cm off, and once refused such drives)
-    sim, robot, rng = house2_sim, house2_sim.robot, np.random.default_rng(11)
-    goal = next(g for g in iter(lambda: house2_map.sample_poses(rng, 1)[0], None)
-                if 0.30 <= house2_map.clearance_at(g.x, g.y) < 0.32)
+def _near_a_wall(navmap, sim) -> tuple[Pose2D, Pose2D]:
+    """A goal 0.30–0.32 m from a wall (the map keeps the robot's centre radius + MARGIN,
+    0.30 m, off anything) and a free start 0.6–1 m from it, in house2."""
+    rng = np.random.default_rng(11)
+    goal = next(g for g in iter(lambda: navmap.sample_poses(rng, 1)[0], None)
+                if 0.30 <= navmap.clearance_at(g.x, g.y) < 0.32)
     while True:
         d, a = rng.uniform(0.6, 1.0), rng.uniform(-math.pi, math.pi)
         start = Pose2D(goal.x + d * math.cos(a), goal.y + d * math.sin(a),
                        float(rng.uniform(-math.pi, math.pi)))
-        if house2_map.is_free(start.x, start.y) and not sim.collides(start):
-            break
+        if navmap.is_free(start.x, start.y) and not sim.collides(start):
+            return goal, start
+
+
+def test_a_drive_reaches_a_goal_as_near_a_wall_as_the_navigation_map_allows(
+        world, house2_sim, house2_map):
+    # the drive is tested on the check's own points, unthinned (thinned to 5 cm squares they
+    # lie up to 3.5 cm off, and with a 5 cm margin they once refused such drives)
+    sim, robot = house2_sim, house2_sim.robot
+    goal, start = _near_a_wall(house2_map, sim)
     frames = _circle(sim, start)
     moves = stub_navigator(world, approach=True).approach_moves(frames, _goal_depth(sim, goal),
                                                                 accepted=True)
@@ -156,6 +168,31 @@ def test_a_drive_reaches_a_goal_as_near_a_wall_as_the_navigation_map_allows(
     for action, _ in moves:
         assert not sim.step(action).collided
     assert sim.pose.distance_to(goal) < 0.25
+
+
+def test_pipelines_drives_executes_each_checks_drive_and_tables_the_clearance_tests(
+        house2_sim, house2_map, tmp_path, capsys):
+    drives = runpy.run_path(str(ROOT / "pipelines" / "drives.py"))
+    goal, start = _near_a_wall(house2_map, house2_sim)
+    outcome = Outcome(0, "g", False, 0.8, False, 40, 500, 0.0, 1.0, 1.0, checks=1)
+    record = Record(outcome, [goal.x, goal.y, goal.yaw], [start.as_array().tolist()] * 40,
+                    "p" * 2 + "c" * 36 + "p" * 2, 0.0, [0.6])
+    checks, found = drives["drives"](house2_sim, record)
+    assert checks == 1 and len(found) == 1
+    drive = found[0]
+    assert not drive.collided and drive.end < 0.25 and drive.mean == 0.6
+    radius = house2_sim.robot.radius
+    # refused by the old test (thinned, 5 cm), allowed by the navigator's (unthinned, 2 cm)
+    assert drive.clearance[True] <= radius + 0.05 and drive.clearance[False] > radius + 0.02
+    table = drives["report"](checks, found, radius, [0.05, 0.02])
+    assert "| thinned points, radius + 5 cm | 0 | 0 | 0 |" in table
+    assert "| unthinned points, radius + 2 cm | 1 | 0 | 1 |" in table
+    assert "| 0.5–0.7 | 1 | 1 | 0 |" in table
+    with pytest.raises(SystemExit, match="not a finished evaluation run"):
+        drives["main"](["--run", str(tmp_path)])
+    with pytest.raises(SystemExit):
+        drives["main"](["--run", str(tmp_path), "--margins", "a"])
+    assert "--margins must be numbers" in capsys.readouterr().err
 
 
 def test_a_declined_check_near_the_goal_approaches_and_checks_again(world, house2_sim,

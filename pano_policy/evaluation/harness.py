@@ -17,6 +17,7 @@ from collections.abc import Iterator
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from pano_dataset.build.executor import die_with_parent
 from pano_dataset.errors import PanoError
@@ -26,6 +27,9 @@ from pano_policy.evaluation.agents import AgentSpec, agent_class, make_agent
 from pano_policy.evaluation.env import ImageNavEnv
 from pano_policy.evaluation.episodes import EpisodeSet
 from pano_policy.evaluation.metrics import Outcome
+
+if TYPE_CHECKING:
+    from pano_policy.evaluation.world import EvalWorld
 
 RUN, RECORDS, RESULTS = "run.json", "episodes.jsonl", "results.json"
 PHASE_CODES = {"policy": "p", "check": "c", "align": "a", "approach": "m", "guard": "g"}
@@ -40,7 +44,7 @@ class WorldArgs:
     env: str
     renderer: str = "auto"
 
-    def open(self):
+    def open(self) -> EvalWorld:
         from pano_policy.evaluation.world import world_from_dataset
 
         return world_from_dataset(self.data, self.env, self.renderer)
@@ -143,6 +147,16 @@ def play(world_args: WorldArgs, episodes: Path, spec: AgentSpec, todo: list[int]
         finally:
             for future in futures:
                 future.cancel()
+
+
+def open_run(run: Path, data: Path) -> tuple[dict[int, Record], EvalWorld]:
+    """A finished run's records and the world it ran in (its env's datasets under ``data``),
+    for the pipelines that look at a run again; PanoError names what is wrong."""
+    try:
+        env = json.loads((run / RESULTS).read_text())["env"]
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise PanoError(f"{run} is not a finished evaluation run ({exc})") from None
+    return read_records(run / RECORDS), WorldArgs(data, env).open()
 
 
 def read_records(path: Path) -> dict[int, Record]:

@@ -118,14 +118,20 @@ def goal_points(goal_depth: np.ndarray, robot: RobotConfig) -> np.ndarray:
     return circle_points(list(goal_depth), yaws, robot)
 
 
-def path_clear(points: np.ndarray, heading: float, length: float, reach: float) -> bool:
-    """Whether a straight drive of ``length`` metres facing ``heading`` (radians, robot frame)
-    keeps more than ``reach`` metres from every one of ``points`` (robot frame)."""
+def clearance(points: np.ndarray, heading: float, length: float) -> float:
+    """Metres from a straight drive of ``length`` metres facing ``heading`` (radians, robot
+    frame) to the nearest of ``points`` (robot frame; infinite when there are none)."""
+    if not len(points):
+        return math.inf
     c, s = math.cos(heading), math.sin(heading)
     along = c * points[:, 0] + s * points[:, 1]
     across = -s * points[:, 0] + c * points[:, 1]
-    nearest = np.hypot(np.clip(along, 0.0, length) - along, across)
-    return bool((nearest > reach).all())
+    return float(np.hypot(np.clip(along, 0.0, length) - along, across).min())
+
+
+def path_clear(points: np.ndarray, heading: float, length: float, reach: float) -> bool:
+    """Whether that drive keeps more than ``reach`` metres from every one of ``points``."""
+    return clearance(points, heading, length) > reach
 
 
 def step_blocked(depth_mm: np.ndarray, robot: RobotConfig) -> bool:
