@@ -95,7 +95,8 @@ def _reload(kind: str, folder: Path, side: int) -> dict:
 # lerobot 0.6.1's loader gives depth in mm unless --dataset.depth_output_unit=m: the models
 # read float depth in the unit the loader gives (encoder.depth_unit, adopted from the dataset)
 @pytest.mark.parametrize("model, kind, data, unit", [
-    ("pano_autoencoder", "policy", "autoencoder", "mm"),
+    # the autoencoder takes pano_nav's policy route (19 s): with -m slow
+    pytest.param("pano_autoencoder", "policy", "autoencoder", "mm", marks=pytest.mark.slow),
     ("pano_nav", "policy", "trajectories", "m"),
     ("pano_goal_checker", "reward_model", "goal_pairs", "mm"),
 ])

@@ -21,6 +21,7 @@ def _reproduce(data, models, tmp_path):
     return subprocess.run(cmd, capture_output=True, text=True, timeout=600, cwd=tmp_path)
 
 
+@pytest.mark.slow  # 19 s: with -m slow, to keep the default suite in its 10-minute budget
 def test_reproduce_runs_every_stage_and_writes_the_report(tiny_models, tmp_path):
     data, models = tiny_models
     result = _reproduce(data, models, tmp_path)

@@ -29,8 +29,9 @@ def reference(resumable_reference) -> Path:
     return resumable_reference
 
 
-# a killed build resumes as a Ctrl-C'd one does (the same shard records): it runs with -m slow
-@pytest.mark.parametrize("how", ["kill a worker", "ctrl-c",
+# a Ctrl-C'd or killed build resumes as one whose worker was killed does (the same shard
+# records): those run with -m slow (26 s each), to keep the default suite in its budget
+@pytest.mark.parametrize("how", ["kill a worker", pytest.param("ctrl-c", marks=pytest.mark.slow),
                                  pytest.param("kill the build", marks=pytest.mark.slow)])
 def test_an_interrupted_build_resumes_and_equals_an_uninterrupted_one(tmp_path, reference,
                                                                       capsys, how):
