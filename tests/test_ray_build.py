@@ -66,6 +66,8 @@ def _same(out: Path, reference: Path) -> None:
     assert not list(out.glob(".*")), list(out.glob(".*"))  # no staging, lock or check files
 
 
+@pytest.mark.slow  # 37 s with the cluster's start: every Ray test runs with -m slow, to keep
+# the default suite in its 10-minute budget
 def test_a_ray_build_equals_the_pool_build(tmp_path, cluster, reference, capsys):
     assert main([*RESUMABLE_BUILD, "--out", str(tmp_path), "--executor", "ray",
                  "--ray-address", cluster]) == 0
@@ -103,7 +105,7 @@ def _task_mid_shard(proc: subprocess.Popen, staging: Path, since: float) -> int:
 
 
 @pytest.mark.slow  # 33 s; the pool's own kill-mid-shard resume stays in the default suite
-# (tests/test_resume.py), and test_a_ray_build_equals_the_pool_build keeps Ray in it
+# (tests/test_resume.py)
 def test_a_pool_build_resumes_on_ray_and_a_task_killed_mid_shard_is_redone(
         tmp_path, cluster, reference, capsys):
     staging = tmp_path / ".house2-trajectories.partial"

@@ -371,6 +371,7 @@ def test_dfp_replay_keeps_the_most_recent():
     assert set(replay.sample(np.random.default_rng(0), 50)["x"].tolist()) == {2, 3, 4, 5}
 
 
+@pytest.mark.slow  # 18 s; DFP's targets, acting and replay are tested above in the default suite
 def test_dfp_trains_resumes_and_evaluates(tiny_build, tmp_path):
     import torch
 
@@ -395,6 +396,7 @@ def test_dfp_trains_resumes_and_evaluates(tiny_build, tmp_path):
     assert results["models"]["dfp"]["frames"] == 600
 
 
+@pytest.mark.slow  # 13 s
 def test_the_rl_benchmark_runs(capsys):
     import importlib.util
     from pathlib import Path
