@@ -66,19 +66,17 @@ def drives(sim: Simulator, record: Record) -> tuple[int, list[Drive]]:
         checks += 1
         frames = [sim.render(start.turned(robot.turn_step * (k + 1))).depth
                   for k in range(round(2 * math.pi / robot.turn_step))]
-        found = approach.match(approach.check_points(frames, robot), goal_points)
+        seen = approach.check_points(frames, robot, thin=False)
+        points = {True: approach.thinned(seen), False: seen}  # by thinned
+        found = approach.match(points[True], goal_points)
         if found is None or not found.trusted:
             continue
-        distance, bearing = found.goal_from_robot()
-        forwards = round(distance / robot.forward_step)
+        turns, forwards = approach.drive_steps(found, robot)
         if not forwards:
             continue
-        turns = round(math.degrees(bearing) / robot.turn_step_deg)
-        length = forwards * robot.forward_step
-        clearance = {}
-        for thinned in (True, False):
-            points = approach.check_points(frames, robot, thin=thinned)
-            clearance[thinned] = approach.clearance(points, turns * robot.turn_step, length)
+        clearance = {thin: approach.clearance(p, turns * robot.turn_step,
+                                              forwards * robot.forward_step)
+                     for thin, p in points.items()}
         sim.reset(start)
         for _ in range(abs(turns)):
             sim.step(Action.LEFT if turns > 0 else Action.RIGHT)

@@ -77,9 +77,10 @@ def _match_at(sim, goal: Pose2D, robot: Pose2D) -> Match:
                  goal_points(_goal_depth(sim, goal), sim.robot))
 
 
-def _nearby(navmap, sim, rng, low, high):
-    """A goal pose and a free robot pose ``low``–``high`` metres from it."""
-    goal = navmap.sample_poses(rng, 1)[0]
+def _nearby(navmap, sim, rng, low, high, goal: Pose2D | None = None):
+    """A goal pose (``goal``, else drawn) and a free robot pose ``low``–``high`` metres
+    from it."""
+    goal = navmap.sample_poses(rng, 1)[0] if goal is None else goal
     while True:
         d, a = rng.uniform(low, high), rng.uniform(-math.pi, math.pi)
         robot = Pose2D(goal.x + d * math.cos(a), goal.y + d * math.sin(a),
@@ -141,12 +142,7 @@ def _near_a_wall(navmap, sim) -> tuple[Pose2D, Pose2D]:
     rng = np.random.default_rng(11)
     goal = next(g for g in iter(lambda: navmap.sample_poses(rng, 1)[0], None)
                 if 0.30 <= navmap.clearance_at(g.x, g.y) < 0.32)
-    while True:
-        d, a = rng.uniform(0.6, 1.0), rng.uniform(-math.pi, math.pi)
-        start = Pose2D(goal.x + d * math.cos(a), goal.y + d * math.sin(a),
-                       float(rng.uniform(-math.pi, math.pi)))
-        if navmap.is_free(start.x, start.y) and not sim.collides(start):
-            return goal, start
+    return _nearby(navmap, sim, rng, 0.6, 1.0, goal)
 
 
 def test_a_drive_reaches_a_goal_as_near_a_wall_as_the_navigation_map_allows(

@@ -99,7 +99,12 @@ def circle_points(depths: list[np.ndarray], yaws: list[float], robot: RobotConfi
     """The frames' points together, thinned to one per ``THIN`` square (``thin``: the
     matcher's; a thinned point lies up to 3.5 cm off, more than ``DRIVE_MARGIN``)."""
     points = np.concatenate([plan_points(d, a, robot) for d, a in zip(depths, yaws, strict=True)])
-    if not thin or not len(points):
+    return thinned(points) if thin else points
+
+
+def thinned(points: np.ndarray) -> np.ndarray:
+    """``points`` thinned to one per ``THIN`` square (its centre)."""
+    if not len(points):
         return points
     return np.unique(np.floor(points / THIN), axis=0) * THIN + THIN / 2
 
@@ -127,6 +132,14 @@ def clearance(points: np.ndarray, heading: float, length: float) -> float:
     along = c * points[:, 0] + s * points[:, 1]
     across = -s * points[:, 0] + c * points[:, 1]
     return float(np.hypot(np.clip(along, 0.0, length) - along, across).min())
+
+
+def drive_steps(found: Match, robot: RobotConfig) -> tuple[int, int]:
+    """The drive to where ``found`` puts the goal, in whole actions: the turns toward it (left
+    positive), then the forward steps."""
+    distance, bearing = found.goal_from_robot()
+    return (round(math.degrees(bearing) / robot.turn_step_deg),
+            round(distance / robot.forward_step))
 
 
 def path_clear(points: np.ndarray, heading: float, length: float, reach: float) -> bool:

@@ -55,10 +55,12 @@ from pano_policy.evaluation.env import DEPTH, GOAL_DEPTH, GOAL_RGB, RGB
 from pano_policy.navigator.approach import (
     DRIVE_MARGIN,
     check_points,
+    drive_steps,
     goal_points,
     match,
     path_clear,
     step_blocked,
+    thinned,
 )
 
 VARIANTS = ("no-loc", "loc", "policy-done")
@@ -312,18 +314,16 @@ class Navigator(Agent):
         done. None when the match is not trusted, when the goal is farther and ``drive`` is
         off (a re-check), or when the straight drive passes near anything the check saw."""
         robot = self.world.sim.robot
-        here = check_points(depths, robot)
-        found = match(here, goal_points(goal_depth, robot))
+        seen = check_points(depths, robot, thin=False)
+        found = match(thinned(seen), goal_points(goal_depth, robot))
         if found is None or not found.trusted:
             return []
-        distance, bearing = found.goal_from_robot()
-        forwards = round(distance / robot.forward_step)
+        turns, forwards = drive_steps(found, robot)
         moves: list[tuple[Action, str]] = []
         turned = 0.0
         if forwards:
-            moves = self.turning(math.degrees(bearing), "approach")
-            turned = robot.turn_step_deg * sum(1 if a == Action.LEFT else -1 for a, _ in moves)
-            seen = check_points(depths, robot, thin=False)
+            turned = turns * robot.turn_step_deg
+            moves = self.turning(turned, "approach")
             if not drive or not path_clear(seen, math.radians(turned),
                                            forwards * robot.forward_step,
                                            robot.radius + DRIVE_MARGIN):
