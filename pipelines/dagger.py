@@ -21,7 +21,9 @@ A round ``r`` (under ``<out>/round-<r>/``):
    rounds 1..r, beside links to the autoencoder and goal checker it started with.
 4. ``eval/``: that policy, LOC and no-LOC, on the test episodes every round shares (round 0's,
    evaluated under ``--evals``). ``--approach`` adds a no-LOC run with ``pano-policy eval
-   --approach`` to every round, round 0's included (pano's final approach, not the paper's).
+   --approach`` to every round, round 0's included (pano's final approach, not the paper's);
+   ``--approach-from X`` and ``--guard`` give that run ``pano-policy eval``'s flags of the
+   same names.
    ``--evaluate last`` evaluates the last round only (each round's evaluations cost about
    what its rollouts do); the report gives every round's policy accuracy either way.
 
@@ -40,6 +42,7 @@ import sys
 from pathlib import Path
 
 from pano_dataset.build.config import default_workers, lerobot_home
+from pano_dataset.errors import PanoError
 from pano_policy.cli import main as policy_main
 from pano_policy.evaluation.agents import AgentSpec
 from pano_policy.evaluation.harness import WorldArgs
@@ -93,7 +96,14 @@ def evaluations(args: argparse.Namespace) -> list[tuple[str, str, tuple]]:
     nav = navigator_config(args)
     runs = [(variant, variant, nav) for variant in VARIANTS]
     if args.approach:
-        runs.append(("no-loc, approach", "no-loc", nav + (("approach", True),)))
+        final = (("approach", True),)
+        final += (() if args.approach_from is None
+                  else (("approach_from", args.approach_from),))
+        final += (("guard", True),) if args.guard else ()
+        name = ("no-loc, approach"
+                + ("" if args.approach_from is None else f" from {args.approach_from:g}")
+                + (", guard" if args.guard else ""))
+        runs.append((name, "no-loc", nav + final))
     return runs
 
 
@@ -114,6 +124,11 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--approach", action="store_true",
                    help="evaluate every round's no-LOC navigator with --approach too (pano's "
                         "final approach, not the paper's)")
+    p.add_argument("--approach-from", type=float,
+                   help="the --approach runs' pano-policy eval --approach-from (default: its "
+                        "own)")
+    p.add_argument("--guard", action="store_true",
+                   help="the --approach runs with pano-policy eval --guard too")
     p.add_argument("--evaluate", choices=("every", "last"), default="every",
                    help="whose navigator is evaluated on the test episodes: every round's, "
                         "round 0's included (default), or the last round's only")
@@ -135,6 +150,13 @@ def main(argv: list[str] | None = None) -> int:
         p.error(f"--stop-radius must be a positive number of metres, got {args.stop_radius}")
     if args.unstick_turns < 0:
         p.error(f"--unstick-turns must be at least 0, got {args.unstick_turns}")
+    if (args.guard or args.approach_from is not None) and not args.approach:
+        p.error("--guard and --approach-from modify the --approach runs: add --approach")
+    for _, _, config in evaluations(args):
+        try:
+            NavigatorConfig(**dict(config))
+        except PanoError as error:
+            p.error(str(error))
     for name in ("workers", "max_steps"):
         if getattr(args, name) is not None and getattr(args, name) < 1:
             p.error(f"--{name.replace('_', '-')} must be at least 1, got {getattr(args, name)}")
@@ -227,7 +249,11 @@ def report(args: argparse.Namespace, rows: dict[int, dict], log: list[str]) -> N
                f"{args.unstick_turns} turns in place in a row (--unstick-turns)."
                if args.unstick_turns else "")
             + (" The no-loc, approach rows add pano's final approach to the no-LOC navigator "
-               "(--approach, not the paper's; docs/evaluation.md)." if args.approach else "")
+               "(--approach, not the paper's; docs/evaluation.md)"
+               + ("" if args.approach_from is None
+                  else f", driving after checks of a mean over {args.approach_from:g}")
+               + (" and the depth guard (--guard)" if args.guard else "") + "."
+               if args.approach else "")
             + (f" Only round {args.rounds}'s navigator was evaluated (--evaluate last)."
                if args.evaluate == "last" else "")
             + "\n", *lines, "", markdown_table(table, env),

@@ -131,9 +131,9 @@ def test_a_dagger_round_trains_on_the_visits_and_is_evaluated_beside_round_0(tin
     # rollouts ended at the success radius, by a navigator that breaks its turns in place:
     # their own folder, the visits collected again from them and the policy trained again on
     # those; the evaluations in folders of their own too, with the final approach's no-LOC
-    # runs beside them
+    # runs (driving after every check, the depth guard on) beside them
     wider = _dagger(data, models, tmp_path, "--stop-radius", "0.5", "--unstick-turns", "5",
-                    "--approach")
+                    "--approach", "--approach-from", "0", "--guard")
     assert wider.returncode == 0, wider.stderr[-3000:]
     run = round1 / "rollouts" / "house2" / "navigator-loc-unstick-turns5"
     assert json.loads((run / "run.json").read_text())["agent"]["config"] == [
@@ -147,12 +147,14 @@ def test_a_dagger_round_trains_on_the_visits_and_is_evaluated_beside_round_0(tin
                            .read_text())
     assert retrained["dagger"] == [again_meta]
     for evals in (tmp_path / "evals", round1 / "eval"):
-        run = evals / "house2" / "navigator-no-loc-unstick-turns5-approach1"
+        run = evals / "house2" / "navigator-no-loc-unstick-turns5-approach1-approach-from0-guard1"
         assert json.loads((run / "run.json").read_text())["agent"]["config"] == [
-            ["unstick_turns", 5], ["approach", True]]
+            ["unstick_turns", 5], ["approach", True], ["approach_from", 0], ["guard", True]]
     report = (tmp_path / "out" / "dagger.md").read_text()
-    for row in ("done within 0.5 m of the goal", "| round 0, no-loc, approach |",
-                "| round 1, no-loc, approach |", "--unstick-turns=5 --approach"):
+    for row in ("done within 0.5 m of the goal", "| round 0, no-loc, approach from 0, guard |",
+                "| round 1, no-loc, approach from 0, guard |",
+                "--unstick-turns=5 --approach --approach-from=0 --guard",
+                "driving after checks of a mean over 0 and the depth guard"):
         assert row in report
 
 
@@ -161,7 +163,10 @@ def test_a_dagger_round_trains_on_the_visits_and_is_evaluated_beside_round_0(tin
                                        (["--stop-radius", "0"], "must be a positive number"),
                                        (["--unstick-turns", "-1"], "at least 0"),
                                        (["--workers", "0"], "at least 1"),
-                                       (["--max-steps", "0"], "--max-steps must be at least 1")])
+                                       (["--max-steps", "0"], "--max-steps must be at least 1"),
+                                       (["--guard"], "add --approach"),
+                                       (["--approach", "--approach-from", "1"],
+                                        "--approach-from must be a probability in [0, 1)")])
 def test_bad_values_are_refused_before_any_work(bad, says, tmp_path, capsys):
     main = runpy.run_path(str(ROOT / "pipelines" / "dagger.py"))["main"]
     with pytest.raises(SystemExit) as exit:
