@@ -49,6 +49,7 @@ def cmd_eval(args: argparse.Namespace) -> int:
                                                       ("check_accept", args.check_accept),
                                                       ("loc_radius", args.loc_radius),
                                                       ("unstick_turns", args.unstick_turns),
+                                                      ("unstick_drive", args.unstick_drive),
                                                       ("approach", args.approach or None),
                                                       ("approach_from", args.approach_from),
                                                       ("guard", args.guard or None))
@@ -143,6 +144,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="navigator: after this many turns in place in a row the policy's "
                         "actions are drawn from its softmax until it drives forward (default 0: "
                         "argmax throughout, the paper's)")
+    e.add_argument("--unstick-drive", type=int,
+                   help="navigator, --unstick-turns: drive forward up to this many steps, as "
+                        "far as the depth frame shows clear, instead of the softmax draw "
+                        "(default 0: the draw; pano's, not the paper's)")
     e.add_argument("--approach", action="store_true",
                    help="navigator, no-loc: after a 360° check drive to where the goal views' "
                         "depth puts the goal, then say done (accepted) or check again "

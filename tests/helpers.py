@@ -120,23 +120,23 @@ class ScriptedChecker:
         return torch.tensor([self.script.pop(0) if self.script else self.rest])
 
 
-def stub_navigator(world, checker=None, policy=None, **config):
-    """The no-loc navigator on the stand-ins (``policy``: ``StubPolicy`` unless given;
-    ``config``: ``NavigatorConfig``'s fields)."""
+def stub_navigator(world, checker=None, policy=None, variant="no-loc", **config):
+    """The navigator (no-loc unless ``variant`` says) on the stand-ins (``policy``:
+    ``StubPolicy`` unless given; ``config``: ``NavigatorConfig``'s fields)."""
     from pano_policy.evaluation.agents import AgentSpec
     from pano_policy.navigator import Navigator, NavigatorConfig
 
-    return Navigator(AgentSpec(variant="no-loc"), world, NavigatorConfig(**config),
+    return Navigator(AgentSpec(variant=variant), world, NavigatorConfig(**config),
                      policy=policy or StubPolicy(), goal_checker=checker or ScriptedChecker([]))
 
 
-def navigate(world, checker, limit=200, policy=None, **config):
-    """One no-loc episode (seed 1) of the navigator on the stand-ins: (actions, phases,
+def navigate(world, checker, limit=200, policy=None, variant="no-loc", **config):
+    """One episode (seed 1) of the navigator on the stand-ins: (actions, phases,
     navigator)."""
     from pano_policy.evaluation import ImageNavEnv
 
     env = ImageNavEnv("house2", world=world, step_limit=limit)
-    nav = stub_navigator(world, checker, policy, **config)
+    nav = stub_navigator(world, checker, policy, variant, **config)
     obs, info = env.reset(seed=1)
     nav.reset(obs, info)
     phases, actions = [], []

@@ -19,6 +19,7 @@ from pano_policy.navigator.approach import (
     RANGE,
     Match,
     check_points,
+    clear_steps,
     goal_points,
     match,
     path_clear,
@@ -60,6 +61,11 @@ def test_a_drive_is_clear_only_when_nothing_seen_lies_near_its_line():
     assert path_clear(wall, 0.0, 0.7, 0.25)  # stops 0.3 m short of it: 0.25 needed
     assert not path_clear(wall, 0.0, 0.8, 0.25)
     assert path_clear(wall, math.pi, 1.5, 0.25)  # away from it
+    robot = RobotConfig()  # steps of 0.1 m: the most that stop 0.25 m short, up to a limit
+    assert clear_steps(wall, 0.0, robot, 20, 0.25) == 7
+    assert clear_steps(wall, 0.0, robot, 3, 0.25) == 3
+    assert clear_steps(wall, math.pi, robot, 20, 0.25) == 20
+    assert clear_steps(wall, 0.0, robot, 20, 1.0) == 0
 
 
 def _circle(sim, pose: Pose2D) -> list[np.ndarray]:

@@ -218,6 +218,43 @@ def test_a_policy_turning_in_place_draws_its_actions_until_it_drives_forward(wor
         since_forward = 0 if a == Action.FORWARD else since_forward + 1
 
 
+@pytest.mark.parametrize("variant, look", [("loc", "unstick"), ("no-loc", "check")])
+def test_a_policy_turning_in_place_looks_around_and_drives_the_clear_way(world, variant, look):
+    # the stand-in turns left forever; after 5 turns in a row the navigator looks around (36
+    # turns; in no-loc a 360° check, which the checker declines), turns toward the clear
+    # heading nearest its own and drives up to 3 steps, then the policy resumes: it never
+    # collides, and every drive is one the look showed clear
+    never = ScriptedChecker([], rest=0.0)
+    actions, phases, nav = navigate(world, never, limit=300, variant=variant, unstick_turns=5,
+                                    unstick_drive=3, loc_radius=0.01)
+    assert len(actions) == 300  # no collision ended it
+    assert phases[:5] == ["policy"] * 5 and phases[5:41] == [look] * 36
+    assert actions[5:41] == [Action.LEFT] * 36
+    assert nav.checks == -(-phases.count("check") // 36)  # each look a check (the last cut off)
+    drives = [a for a, phase in zip(actions, phases, strict=True) if phase == "unstick"]
+    assert drives.count(Action.FORWARD) >= 6 and Action.FORWARD not in [
+        a for a, phase in zip(actions, phases, strict=True) if phase == "policy"]
+    # after each look: turns one way, then 1 to 3 forwards
+    text = "".join("f" if a == Action.FORWARD else "t" if phase == "unstick" else " "
+                   for a, phase in zip(actions, phases, strict=True))
+    escapes = [run.lstrip("t") for run in text.split() if run.lstrip("t")]  # drove
+    assert escapes and all(set(run) == {"f"} and 1 <= len(run) <= 3 for run in escapes)
+    with pytest.raises(PanoError, match="add --unstick-turns"):
+        NavigatorConfig(unstick_drive=3)
+    with pytest.raises(PanoError, match="--unstick-drive must be a whole number"):
+        NavigatorConfig(unstick_turns=5, unstick_drive=-1)
+
+
+def test_a_check_that_accepts_ends_the_unstick_drives_look_at_the_goal(world):
+    # the look of a robot stuck turning is a 360° check: where it accepts, the robot says done
+    # there, as after any check, and does not drive
+    checker = ScriptedChecker([0.0] * 5 + [0.95] * 36)
+    actions, phases, nav = navigate(world, checker, unstick_turns=5, unstick_drive=3,
+                                    align=False)
+    assert phases[5:41] == ["check"] * 36 and nav.checks == 1
+    assert actions[41:] == [Action.STOP] and "unstick" not in phases
+
+
 def test_the_guard_turns_instead_of_driving_into_what_the_camera_sees(world):
     never = ScriptedChecker([], rest=0.0)
     # a policy that only drives forward hits a wall well before the step limit ...
@@ -413,15 +450,18 @@ def test_the_evaluation_benchmark_runs_on_a_tiny_build(tiny_models, capsys):
     assert "| torch threads | render + encode frames/s |" in out and "peak RSS" in out
 
 
-def test_the_report_counts_the_guards_turns_and_how_those_episodes_ended():
+def test_the_report_counts_the_guards_turns_the_unstick_drives_and_how_they_ended():
     from pano_policy.evaluation.harness import Record
-    from pano_policy.evaluation.report import guard_turns
+    from pano_policy.evaluation.report import phase_table
 
     def record(k, phases, done=True, collided=False):
         return Record(outcome(k, done=done, collided=collided, steps=len(phases)),
                       [0.0, 0.0, 0.0], [[1.0, 0.0, 0.0]] * (len(phases) + 1), phases)
 
     records = [record(0, "ppggpa"), record(1, "pgp", done=False, collided=True),
-               record(2, "pppa"), record(3, "pgpgpg", done=False)]
-    assert "| 3 of 4 | 6 | 1 | 1 |" in guard_turns(records)
-    assert guard_turns(records[2:3]) == ""
+               record(2, "pppa"), record(3, "pgpgpguuu", done=False)]
+    assert "| depth guard (--guard): episodes it turned in | turns |" in phase_table(
+        records, "guard")
+    assert "| 3 of 4 | 6 | 1 | 1 |" in phase_table(records, "guard")
+    assert "| 1 of 4 | 3 | 0 | 0 |" in phase_table(records, "unstick")
+    assert phase_table(records[2:3], "guard") == phase_table(records[:3], "unstick") == ""

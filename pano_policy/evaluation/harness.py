@@ -32,7 +32,8 @@ if TYPE_CHECKING:
     from pano_policy.evaluation.world import EvalWorld
 
 RUN, RECORDS, RESULTS = "run.json", "episodes.jsonl", "results.json"
-PHASE_CODES = {"policy": "p", "check": "c", "align": "a", "approach": "m", "guard": "g"}
+PHASE_CODES = {"policy": "p", "check": "c", "align": "a", "approach": "m", "guard": "g",
+               "unstick": "u"}
 TORCH_THREADS = 1  # per worker: one frame at a time gains nothing from more (docs/benchmarks.md)
 
 

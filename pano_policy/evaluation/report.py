@@ -89,19 +89,24 @@ def final_approach(records: list) -> str:
             f"| {crashed} |\n")
 
 
-def guard_turns(records: list) -> str:
-    """The navigator's depth guard (``--guard``) as a Markdown table: the episodes where it
-    turned instead of a forward, its turns, and how those episodes ended; empty when it never
-    turned."""
-    code = PHASE_CODES["guard"]
-    guarded = [r for r in records if code in r.phases]
-    if not guarded:
+PHASE_TABLES = {"guard": "depth guard (--guard): episodes it turned in | turns",
+                "unstick": "unstick drive (--unstick-drive): episodes it acted in | actions"}
+"""The navigator's phases that a run's ``results.md`` tables, by the table's first columns."""
+
+
+def phase_table(records: list, phase: str) -> str:
+    """One of the navigator's own behaviours (``PHASE_TABLES``) as a Markdown table: the
+    episodes where it acted, its actions, and how those episodes ended; empty when it never
+    acted."""
+    code = PHASE_CODES[phase]
+    acted = [r for r in records if code in r.phases]
+    if not acted:
         return ""
-    return ("| depth guard: episodes it turned in | turns | of those episodes, successes | "
-            "collisions |\n|---|---|---|---|\n"
-            f"| {len(guarded)} of {len(records)} | {sum(r.phases.count(code) for r in guarded)} "
-            f"| {sum(r.outcome.success for r in guarded)} "
-            f"| {sum(r.outcome.collided for r in guarded)} |\n")
+    return (f"| {PHASE_TABLES[phase]} | of those episodes, successes | collisions |\n"
+            "|---|---|---|---|\n"
+            f"| {len(acted)} of {len(records)} | {sum(r.phases.count(code) for r in acted)} "
+            f"| {sum(r.outcome.success for r in acted)} "
+            f"| {sum(r.outcome.collided for r in acted)} |\n")
 
 
 def write_csv(path: Path, records: list) -> None:
@@ -207,7 +212,9 @@ def write_report(folder: Path, result: dict, records: list, navmap) -> None:
               f"{result['throughput']['episodes_per_min']:.1f} episodes/min "
               f"({result['workers']} workers).\n\n"
             + by_nearest_goal(records)
-            + "".join(f"\n{table}" for table in (final_approach(records), guard_turns(records))
+            + "".join(f"\n{table}" for table in (final_approach(records),
+                                                   *(phase_table(records, phase)
+                                                     for phase in PHASE_TABLES))
                       if table)
             + "\n![trajectories](trajectories.png)\n")
     write_text(folder / "results.md", text)

@@ -150,8 +150,16 @@ def path_clear(points: np.ndarray, heading: float, length: float, reach: float) 
 def step_blocked(depth_mm: np.ndarray, robot: RobotConfig) -> bool:
     """Whether one forward step from where ``depth_mm`` (one frame) was taken would pass
     within the robot's radius + ``GUARD_MARGIN`` of anything it shows (the depth guard)."""
-    return not path_clear(plan_points(depth_mm, 0.0, robot), 0.0, robot.forward_step,
-                          robot.radius + GUARD_MARGIN)
+    return not clear_steps(plan_points(depth_mm, 0.0, robot), 0.0, robot, 1,
+                           robot.radius + GUARD_MARGIN)
+
+
+def clear_steps(points: np.ndarray, heading: float, robot: RobotConfig, most: int,
+                reach: float) -> int:
+    """The most forward steps, up to ``most``, facing ``heading`` (radians, robot frame), that
+    keep more than ``reach`` metres from every one of ``points``."""
+    return next((n for n in range(most, 0, -1)
+                 if path_clear(points, heading, n * robot.forward_step, reach)), 0)
 
 
 def match(robot_points: np.ndarray, goal_points: np.ndarray) -> Match | None:

@@ -15,7 +15,15 @@ same autoencoder, which loading checks), then:
 A policy that has turned in place ``unstick_turns`` times in a row draws its next action from
 its softmax instead of the argmax, until it drives forward (pano's; off by default): argmax
 in a deterministic simulator can fall into a cycle of turns (left, right, left, ...) that
-lasts until the step limit.
+lasts until the step limit. With ``unstick_drive`` (pano's; off by default) it drives instead,
+up to that many steps, after a 360° look: the heading nearest its own whose straight drive keeps
+the navigation map's margin from everything the look saw (the final approach's test), the most
+steps up to that many; where none is clear, the policy resumes. A robot that turns in place is
+often near the goal, so in no-loc the look is a 360° check (counted as one): an accepted check,
+or a drive of the final approach, goes as any check's would, and only what is left drives the
+clear way. The look's other actions and the drive are the ``unstick`` phase: a recovery
+behaviour, as a ROS navigation stack's, that takes the robot somewhere its policy sees
+something new.
 
 Before it emits ``done`` it turns to face the goal panorama's first view: the view whose
 embedding is nearest the current one tells the heading offset (45° a view), and it turns that
@@ -55,6 +63,7 @@ from pano_policy.evaluation.env import DEPTH, GOAL_DEPTH, GOAL_RGB, RGB
 from pano_policy.navigator.approach import (
     DRIVE_MARGIN,
     check_points,
+    clear_steps,
     drive_steps,
     goal_points,
     match,
@@ -87,6 +96,11 @@ class NavigatorConfig:
     """Policy turns in place in a row (checks and the alignment not counted) after which its
     actions are drawn from its softmax, seeded by ``--seed`` and the episode, until it drives
     forward (pano's, not the paper's); 0: argmax throughout."""
+    unstick_drive: int = 0
+    """With ``unstick_turns``: once the policy has turned in place that many times, look
+    around (a 360° turn; in no-loc a check) and drive up to this many steps the clear way
+    nearest its heading, instead of the softmax draw (pano's, not the paper's; module
+    docstring); 0: the draw."""
     approach: bool = False
     """After a 360° check, drive to where the goal views' depth puts the goal, when that match
     is trusted (pano's, not the paper's; module docstring)."""
@@ -110,11 +124,16 @@ class NavigatorConfig:
         if not isinstance(self.loc_radius, (int, float)) or not self.loc_radius > 0:
             raise PanoError(f"--loc-radius must be a positive number of metres, got "
                             f"{self.loc_radius!r}")
-        turns = self.unstick_turns
-        if (isinstance(turns, bool) or not isinstance(turns, (int, float)) or turns != int(turns)
-                or turns < 0):
-            raise PanoError(f"--unstick-turns must be a whole number of turns >= 0 (0: never), "
-                            f"got {self.unstick_turns!r}")
+        for name, what in (("unstick_turns", "turns >= 0 (0: never)"),
+                           ("unstick_drive", "steps >= 0 (0: the softmax draw)")):
+            value = getattr(self, name)
+            if (isinstance(value, bool) or not isinstance(value, (int, float))
+                    or value != int(value) or value < 0):
+                raise PanoError(f"--{name.replace('_', '-')} must be a whole number of {what}, "
+                                f"got {value!r}")
+        if self.unstick_drive and not self.unstick_turns:
+            raise PanoError("--unstick-drive drives once the policy has turned in place "
+                            "--unstick-turns times: add --unstick-turns")
 
     @classmethod
     def from_overrides(cls, overrides: tuple[tuple[str, float], ...]) -> NavigatorConfig:
@@ -213,6 +232,8 @@ class Navigator(Agent):
         self.check_means: list[float] = []  # each 360° check's mean P(at goal), for the record
         self.cooldown = 0
         self.turns = 0  # the policy's turns in place since it last drove forward
+        self.scan: list[np.ndarray] | None = None  # the unstick drive's look's depth frames
+        self.escaping = False  # this check is the unstick drive's look (no-loc)
         self.rng = np.random.default_rng([self.spec.seed, STREAM, int(info["episode_id"])])
 
     @torch.no_grad()
@@ -231,10 +252,19 @@ class Navigator(Agent):
         if self.pending:
             action, self.phase = self.pending.pop()
             return int(action)
+        if self.scan is not None:  # the unstick drive's look around
+            self.scan.append(observation[DEPTH])
+            if len(self.scan) < self.turns_per_circle:
+                return int(Action.LEFT)
+            moves, self.scan, self.turns = self.escape(self.scan), None, 0
+            if moves:
+                self.pending = moves[::-1]
+                action, self.phase = self.pending.pop()
+                return int(action)
         current = self.embed(observation[RGB][None], observation[DEPTH][None])
         if self.phase == "check":
             self.probabilities.append(self.p_goal(current))
-            if self.config.approach:
+            if self.config.approach or self.escaping:
                 self.depths.append(observation[DEPTH])
             if len(self.probabilities) < self.turns_per_circle:
                 return int(Action.LEFT)
@@ -250,9 +280,18 @@ class Navigator(Agent):
                     self.pending = moves[::-1]
                     self.rechecking = moves[-1] == (Action.LEFT, "check")
                     self.checks += self.rechecking
+                    if self.escaping:  # the approach took the robot away: unstuck
+                        self.escaping, self.turns = False, 0
                     return self.act(observation, info)
             if accepted:
                 return self.finish(current)
+            if self.escaping:  # the check was the unstick drive's look
+                self.escaping, self.turns = False, 0
+                moves = self.escape(depths)
+                if moves:
+                    self.pending = moves[::-1]
+                    action, self.phase = self.pending.pop()
+                    return int(action)
             self.phase, self.cooldown = "policy", self.config.check_cooldown
         self.phase = "policy"
         logits = self.policy.step_embeddings(current, self.goal if self.first else None)
@@ -268,6 +307,12 @@ class Navigator(Agent):
                 and self.p_goal(current) > self.config.check_trigger):
             self.phase, self.checks = "check", self.checks + 1
             return int(Action.LEFT)
+        if self.stuck and self.config.unstick_drive:  # look around, then drive (escape)
+            if self.variant == "no-loc":  # the look is a 360° check too
+                self.phase, self.checks, self.escaping = "check", self.checks + 1, True
+            else:
+                self.scan, self.phase = [], "unstick"
+            return int(Action.LEFT)
         if (action == Action.FORWARD and self.config.guard
                 and step_blocked(observation[DEPTH], self.world.sim.robot)):
             left = logits[0][Action.LEFT] >= logits[0][Action.RIGHT]
@@ -278,13 +323,35 @@ class Navigator(Agent):
     def choose(self, logits: torch.Tensor) -> Action:
         """The argmax, or a draw from the softmax once the policy has turned in place
         ``unstick_turns`` times in a row."""
-        limit = self.config.unstick_turns
-        if limit and self.turns >= limit:
+        if self.stuck and not self.config.unstick_drive:
             p = torch.softmax(logits.double(), -1).numpy()
             action = Action(int(self.rng.choice(len(p), p=p / p.sum())))
         else:
             action = Action(int(logits.argmax()))
         return action
+
+    def escape(self, depths: list[np.ndarray]) -> list[tuple[Action, str]]:
+        """The unstick drive after its 360° look: the heading nearest the current one whose
+        straight drive of the most steps, up to ``unstick_drive``, keeps the navigation map's
+        margin from everything the look saw; empty where no step is clear."""
+        robot = self.world.sim.robot
+        seen = check_points(depths, robot, thin=False)
+        half = self.turns_per_circle // 2
+        best, most = 0, 0
+        for k in sorted(range(1 - half, half + 1), key=abs):  # the nearest heading first
+            n = clear_steps(seen, k * robot.turn_step, robot, self.config.unstick_drive,
+                            robot.radius + DRIVE_MARGIN)
+            if n > most:
+                best, most = k, n
+        if not most:
+            return []
+        return [*self.turning(best * robot.turn_step_deg, "unstick"),
+                *[(Action.FORWARD, "unstick")] * most]
+
+    @property
+    def stuck(self) -> bool:
+        """Whether the policy has turned in place ``unstick_turns`` times in a row."""
+        return bool(self.config.unstick_turns) and self.turns >= self.config.unstick_turns
 
     @property
     def turns_per_circle(self) -> int:
