@@ -22,8 +22,8 @@ A round ``r`` (under ``<out>/round-<r>/``):
 4. ``eval/``: that policy, LOC and no-LOC, on the test episodes every round shares (round 0's,
    evaluated under ``--evals``). ``--approach`` adds a no-LOC run with ``pano-policy eval
    --approach`` to every round, round 0's included (pano's final approach, not the paper's);
-   ``--approach-from X`` and ``--guard`` give that run ``pano-policy eval``'s flags of the
-   same names.
+   ``--approach-from X``, ``--guard`` and ``--unstick-drive N`` give that run ``pano-policy
+   eval``'s flags of the same names.
    ``--evaluate last`` evaluates the last round only (each round's evaluations cost about
    what its rollouts do); the report gives every round's policy accuracy either way.
 
@@ -96,13 +96,15 @@ def evaluations(args: argparse.Namespace) -> list[tuple[str, str, tuple]]:
     nav = navigator_config(args)
     runs = [(variant, variant, nav) for variant in VARIANTS]
     if args.approach:
-        final = (("approach", True),)
+        final = (("unstick_drive", args.unstick_drive),) if args.unstick_drive else ()
+        final += (("approach", True),)
         final += (() if args.approach_from is None
                   else (("approach_from", args.approach_from),))
         final += (("guard", True),) if args.guard else ()
         name = ("no-loc, approach"
                 + ("" if args.approach_from is None else f" from {args.approach_from:g}")
-                + (", guard" if args.guard else ""))
+                + (", guard" if args.guard else "")
+                + (f", unstick drive {args.unstick_drive}" if args.unstick_drive else ""))
         runs.append((name, "no-loc", nav + final))
     return runs
 
@@ -129,6 +131,8 @@ def main(argv: list[str] | None = None) -> int:
                         "own)")
     p.add_argument("--guard", action="store_true",
                    help="the --approach runs with pano-policy eval --guard too")
+    p.add_argument("--unstick-drive", type=int,
+                   help="the --approach runs' pano-policy eval --unstick-drive (default: none)")
     p.add_argument("--evaluate", choices=("every", "last"), default="every",
                    help="whose navigator is evaluated on the test episodes: every round's, "
                         "round 0's included (default), or the last round's only")
@@ -150,8 +154,10 @@ def main(argv: list[str] | None = None) -> int:
         p.error(f"--stop-radius must be a positive number of metres, got {args.stop_radius}")
     if args.unstick_turns < 0:
         p.error(f"--unstick-turns must be at least 0, got {args.unstick_turns}")
-    if (args.guard or args.approach_from is not None) and not args.approach:
-        p.error("--guard and --approach-from modify the --approach runs: add --approach")
+    if ((args.guard or args.approach_from is not None or args.unstick_drive is not None)
+            and not args.approach):
+        p.error("--guard, --approach-from and --unstick-drive modify the --approach runs: add "
+                "--approach")
     for _, _, config in evaluations(args):
         try:
             NavigatorConfig(**dict(config))
@@ -252,7 +258,10 @@ def report(args: argparse.Namespace, rows: dict[int, dict], log: list[str]) -> N
                "(--approach, not the paper's; docs/evaluation.md)"
                + ("" if args.approach_from is None
                   else f", driving after checks of a mean over {args.approach_from:g}")
-               + (" and the depth guard (--guard)" if args.guard else "") + "."
+               + (" and the depth guard (--guard)" if args.guard else "")
+               + (f", and looking around and driving up to {args.unstick_drive} steps the "
+                  "clear way after the turns in place (--unstick-drive)"
+                  if args.unstick_drive else "") + "."
                if args.approach else "")
             + (f" Only round {args.rounds}'s navigator was evaluated (--evaluate last)."
                if args.evaluate == "last" else "")

@@ -131,9 +131,10 @@ def test_a_dagger_round_trains_on_the_visits_and_is_evaluated_beside_round_0(tin
     # rollouts ended at the success radius, by a navigator that breaks its turns in place:
     # their own folder, the visits collected again from them and the policy trained again on
     # those; the evaluations in folders of their own too, with the final approach's no-LOC
-    # runs (driving after every check, the depth guard on) beside them
+    # runs (driving after every check, the depth guard on, turns in place broken by a drive)
+    # beside them
     wider = _dagger(data, models, tmp_path, "--stop-radius", "0.5", "--unstick-turns", "5",
-                    "--approach", "--approach-from", "0", "--guard")
+                    "--approach", "--approach-from", "0", "--guard", "--unstick-drive", "3")
     assert wider.returncode == 0, wider.stderr[-3000:]
     run = round1 / "rollouts" / "house2" / "navigator-loc-unstick-turns5"
     assert json.loads((run / "run.json").read_text())["agent"]["config"] == [
@@ -147,14 +148,18 @@ def test_a_dagger_round_trains_on_the_visits_and_is_evaluated_beside_round_0(tin
                            .read_text())
     assert retrained["dagger"] == [again_meta]
     for evals in (tmp_path / "evals", round1 / "eval"):
-        run = evals / "house2" / "navigator-no-loc-unstick-turns5-approach1-approach-from0-guard1"
+        run = (evals / "house2"
+               / "navigator-no-loc-unstick-turns5-unstick-drive3-approach1-approach-from0-guard1")
         assert json.loads((run / "run.json").read_text())["agent"]["config"] == [
-            ["unstick_turns", 5], ["approach", True], ["approach_from", 0], ["guard", True]]
+            ["unstick_turns", 5], ["unstick_drive", 3], ["approach", True], ["approach_from", 0],
+            ["guard", True]]
     report = (tmp_path / "out" / "dagger.md").read_text()
-    for row in ("done within 0.5 m of the goal", "| round 0, no-loc, approach from 0, guard |",
-                "| round 1, no-loc, approach from 0, guard |",
-                "--unstick-turns=5 --approach --approach-from=0 --guard",
-                "driving after checks of a mean over 0 and the depth guard"):
+    for row in ("done within 0.5 m of the goal",
+                "| round 0, no-loc, approach from 0, guard, unstick drive 3 |",
+                "| round 1, no-loc, approach from 0, guard, unstick drive 3 |",
+                "--unstick-turns=5 --unstick-drive=3 --approach --approach-from=0 --guard",
+                "driving after checks of a mean over 0 and the depth guard",
+                "driving up to 3 steps the clear way"):
         assert row in report
 
 
@@ -165,6 +170,9 @@ def test_a_dagger_round_trains_on_the_visits_and_is_evaluated_beside_round_0(tin
                                        (["--workers", "0"], "at least 1"),
                                        (["--max-steps", "0"], "--max-steps must be at least 1"),
                                        (["--guard"], "add --approach"),
+                                       (["--unstick-drive", "3"], "add --approach"),
+                                       (["--approach", "--unstick-drive", "3"],
+                                        "add --unstick-turns"),
                                        (["--approach", "--approach-from", "1"],
                                         "--approach-from must be a probability in [0, 1)")])
 def test_bad_values_are_refused_before_any_work(bad, says, tmp_path, capsys):
