@@ -145,9 +145,9 @@ def build_parser() -> argparse.ArgumentParser:
                         "actions are drawn from its softmax until it drives forward (default 0: "
                         "argmax throughout, the paper's)")
     e.add_argument("--unstick-drive", type=int,
-                   help="navigator, --unstick-turns: drive forward up to this many steps, as "
-                        "far as the depth frame shows clear, instead of the softmax draw "
-                        "(default 0: the draw; pano's, not the paper's)")
+                   help="navigator, --unstick-turns: instead of the softmax draw, look around "
+                        "(in no-loc a 360° check) and drive up to this many steps the clear way "
+                        "nearest the heading (default 0: the draw; pano's, not the paper's)")
     e.add_argument("--approach", action="store_true",
                    help="navigator, no-loc: after a 360° check drive to where the goal views' "
                         "depth puts the goal, then say done (accepted) or check again "
