@@ -258,9 +258,7 @@ class Navigator(Agent):
                 return int(Action.LEFT)
             moves, self.scan, self.turns = self.escape(self.scan), None, 0
             if moves:
-                self.pending = moves[::-1]
-                action, self.phase = self.pending.pop()
-                return int(action)
+                return self.begin(moves)
         current = self.embed(observation[RGB][None], observation[DEPTH][None])
         if self.phase == "check":
             self.probabilities.append(self.p_goal(current))
@@ -277,21 +275,18 @@ class Navigator(Agent):
                 moves = self.approach_moves(depths, observation[GOAL_DEPTH], accepted,
                                             drive=accepted or not rechecked)
                 if moves:
-                    self.pending = moves[::-1]
                     self.rechecking = moves[-1] == (Action.LEFT, "check")
                     self.checks += self.rechecking
                     if self.escaping:  # the approach took the robot away: unstuck
                         self.escaping, self.turns = False, 0
-                    return self.act(observation, info)
+                    return self.begin(moves)
             if accepted:
                 return self.finish(current)
             if self.escaping:  # the check was the unstick drive's look
                 self.escaping, self.turns = False, 0
                 moves = self.escape(depths)
                 if moves:
-                    self.pending = moves[::-1]
-                    action, self.phase = self.pending.pop()
-                    return int(action)
+                    return self.begin(moves)
             self.phase, self.cooldown = "policy", self.config.check_cooldown
         self.phase = "policy"
         logits = self.policy.step_embeddings(current, self.goal if self.first else None)
@@ -363,7 +358,11 @@ class Navigator(Agent):
         if self.config.align:
             view = int(torch.cdist(current[None], self.goal)[0, 0].argmin())
             offset = view * 360.0 / PANORAMA_VIEWS  # degrees left of the first view
-        self.pending = [*self.turning(-offset, "align"), (Action.STOP, "align")][::-1]
+        return self.begin([*self.turning(-offset, "align"), (Action.STOP, "align")])
+
+    def begin(self, moves: list[tuple[Action, str]]) -> int:
+        """Queue ``moves`` ((action, phase) in order) and take the first."""
+        self.pending = moves[::-1]
         action, self.phase = self.pending.pop()
         return int(action)
 
