@@ -1,12 +1,14 @@
 """The test metrics of trained models beside the paper's, as a Markdown table.
 
     python pipelines/model_table.py ~/.cache/pano/models [more model roots ...]
+    python pipelines/model_table.py ROOT_A ROOT_B --curves curves.png   # and their test curves
 
 Reads every model folder (``metrics.json`` + ``training.json``) below the roots given and
 prints one row per model: its datasets' goals and trajectories, the split, the test metric
 (the autoencoder's MSE and PSNR, the policy's action accuracy beside always-forward, the goal
 checker's accuracy, precision, recall and per-kind accuracy), the paper's figure for it, the
-best epoch and the training time.
+best epoch and the training time. ``--curves PNG`` draws the test accuracy per epoch of every
+policy and goal checker among them (``--metric`` another history key) in one figure.
 """
 
 from __future__ import annotations
@@ -16,6 +18,15 @@ import json
 from pathlib import Path
 
 PAPER = {"pano_nav": "0.91 (avg)", "pano_goal_checker": "0.95 (avg)", "pano_autoencoder": "—"}
+
+
+def _label(folder: Path) -> str:
+    """The model's name and the data it was trained on: two roots often hold the same name."""
+    data = json.loads((folder / "training.json").read_text())
+    counts = [f"{data['datasets'][kind]['episodes']:,} {what}"
+              for kind, what in (("panoramas", "goals"), ("trajectories", "trajectories"))
+              if kind in data["datasets"]]
+    return f"{folder.name} ({', '.join([*counts, data['split'] + ' split'])})"
 
 
 def _row(folder: Path) -> dict:
@@ -47,6 +58,9 @@ def _row(folder: Path) -> dict:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("roots", nargs="+", type=Path)
+    ap.add_argument("--curves", type=Path, help="also draw the models' test curves in this PNG")
+    ap.add_argument("--metric", default="test_accuracy",
+                    help="the history key --curves draws (default test_accuracy)")
     args = ap.parse_args()
     from pano_policy.training.metrics import markdown_table
 
@@ -55,6 +69,19 @@ def main() -> None:
     rows = [_row(f) for f in folders]
     print(markdown_table(rows, ["model", "goals", "trajectories", "split", "test", "paper",
                                 "best epoch", "time"]))
+    if args.curves:
+        from pano_policy.training import figures
+
+        labels = [_label(f) for f in folders]
+        series = {}
+        for folder, label in zip(folders, labels, strict=True):
+            history = json.loads((folder / "metrics.json").read_text())["history"]
+            if all(args.metric in epoch for epoch in history):
+                series[f"{label} [{folder}]" if labels.count(label) > 1 else label] = history
+        if not series:
+            raise SystemExit(f"model_table.py: no model's history has {args.metric!r}")
+        title = args.metric.replace("_", " ") + " per epoch"
+        print(f"wrote {figures.compare_curves(series, args.metric, args.curves, title)}")
 
 
 if __name__ == "__main__":

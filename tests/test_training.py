@@ -326,12 +326,14 @@ def test_the_training_benchmark_runs_on_a_tiny_build(trained):
         assert name in result.stdout
 
 
-def test_the_model_table_has_a_row_per_model(trained):
+def test_the_model_table_has_a_row_per_model(trained, tmp_path):
     _, out = trained
     script = Path(__file__).parent.parent / "pipelines" / "model_table.py"
-    result = subprocess.run([sys.executable, str(script), str(out)], capture_output=True,
-                            text=True, timeout=120)
+    curves = tmp_path / "curves.png"
+    result = subprocess.run([sys.executable, str(script), str(out), "--curves", str(curves)],
+                            capture_output=True, text=True, timeout=120)
     assert result.returncode == 0, result.stderr[-2000:]
+    assert curves.stat().st_size > 1000 and f"wrote {curves}" in result.stdout
     rows = [ln for ln in result.stdout.splitlines() if ln.startswith("| house2-")]
     assert [r.split(" | ")[0] for r in rows] == [
         "| house2-pano_autoencoder", "| house2-pano_goal_checker", "| house2-pano_nav"]

@@ -154,6 +154,23 @@ def test_training_curve_refuses_partial_accuracy(tmp_path):
     assert list(tmp_path.iterdir()) == []
 
 
+def test_compare_curves(tmp_path):
+    def history(top):
+        return [{"epoch": e, "test_accuracy": top - 0.1 / e, "test_loss": 1.0 / e}
+                for e in range(1, 6)]
+
+    path = tmp_path / "curves.png"
+    series = {"1,400 trajectories": history(0.85), "7,000 trajectories": history(0.88)}
+    assert figures.compare_curves(series, "test_accuracy", path, "policy") == path
+    _written(tmp_path, path)
+    with pytest.raises(ValueError, match="no models"):
+        figures.compare_curves({}, "test_accuracy", tmp_path / "none.png", "policy")
+    with pytest.raises(ValueError, match="b: not every epoch"):
+        figures.compare_curves({"a": history(0.8), "b": [{"epoch": 1}]}, "test_accuracy",
+                               tmp_path / "bad.png", "policy")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["curves.png"]
+
+
 def test_reconstruction_grid(tmp_path):
     rng = np.random.default_rng(0)
     originals = rng.random((3, 4, 16, 16))

@@ -1,5 +1,5 @@
-"""Figures that report training: loss and accuracy curves, autoencoder reconstructions (laid out
-as in the paper) and a policy's confusion matrix.
+"""Figures that report training: loss and accuracy curves (of one model, or several side by
+side), autoencoder reconstructions (laid out as in the paper) and a policy's confusion matrix.
 
 matplotlib (Agg) is imported when a figure is drawn, so importing this module costs nothing.
 Each function writes one PNG atomically (``pano_dataset.atomic``), so a killed run never leaves
@@ -90,6 +90,34 @@ def training_curve(history: list[dict], path: str | os.PathLike, title: str) -> 
         )
     )
     top.legend(handles=handles, loc="best", fontsize="small")
+    ax.set_title(title)
+    return _save(fig, path)
+
+
+def compare_curves(series: dict[str, list[dict]], metric: str, path: str | os.PathLike,
+                   title: str) -> Path:
+    """One line per model of ``metric`` (a history key, e.g. ``test_accuracy``) per epoch,
+    each best epoch starred (the highest, or the least for a loss): how trainings on other data
+    or settings compare."""
+    if not series:
+        raise ValueError("no models to draw")
+    for label, history in series.items():
+        if not history or any(metric not in h or "epoch" not in h for h in history):
+            raise ValueError(f"{label}: not every epoch of its history has {metric!r}")
+    pick = np.argmin if "loss" in metric or "mse" in metric else np.argmax
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(7.5, 4 + 0.25 * len(series)), layout="constrained")
+    for label, history in series.items():
+        epochs = [h["epoch"] for h in history]
+        values = np.array([h[metric] for h in history], dtype=np.float64)
+        best = int(pick(values))
+        (line,) = ax.plot(epochs, values, "o-", markersize=3,
+                          label=f"{label}: {values[best]:.4g} at epoch {epochs[best]}")
+        ax.plot(epochs[best], values[best], "*", color=line.get_color(), markersize=14)
+    ax.set_xlabel("epoch")
+    ax.set_ylabel(metric.replace("_", " "))
+    ax.grid(alpha=0.3)
+    fig.legend(loc="outside lower center", fontsize="small")  # below: long labels cover no line
     ax.set_title(title)
     return _save(fig, path)
 
