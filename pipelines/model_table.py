@@ -20,13 +20,10 @@ from pathlib import Path
 PAPER = {"pano_nav": "0.91 (avg)", "pano_goal_checker": "0.95 (avg)", "pano_autoencoder": "—"}
 
 
-def _label(folder: Path) -> str:
-    """The model's name and the data it was trained on: two roots often hold the same name."""
-    data = json.loads((folder / "training.json").read_text())
-    counts = [f"{data['datasets'][kind]['episodes']:,} {what}"
-              for kind, what in (("panoramas", "goals"), ("trajectories", "trajectories"))
-              if kind in data["datasets"]]
-    return f"{folder.name} ({', '.join([*counts, data['split'] + ' split'])})"
+def _label(row: dict) -> str:
+    """A row's model name and the data it was trained on: two roots often hold the same name."""
+    counts = [f"{row[key]:,} {key}" for key in ("goals", "trajectories") if row[key] != ""]
+    return f"{row['model']} ({', '.join([*counts, row['split'] + ' split'])})"
 
 
 def _row(folder: Path) -> dict:
@@ -52,7 +49,7 @@ def _row(folder: Path) -> dict:
     return {"model": folder.name, "goals": goals, "trajectories": traj,
             "split": record["split"], "test": metric, "paper": PAPER[kind],
             "best epoch": f"{test['best_epoch']} / {len(history)}",
-            "time": f"{seconds / 60:.1f} min"}
+            "time": f"{seconds / 60:.1f} min", "history": history}
 
 
 def main() -> None:
@@ -72,12 +69,11 @@ def main() -> None:
     if args.curves:
         from pano_policy.training import figures
 
-        labels = [_label(f) for f in folders]
+        labels = [_label(row) for row in rows]
         series = {}
-        for folder, label in zip(folders, labels, strict=True):
-            history = json.loads((folder / "metrics.json").read_text())["history"]
-            if all(args.metric in epoch for epoch in history):
-                series[f"{label} [{folder}]" if labels.count(label) > 1 else label] = history
+        for folder, label, row in zip(folders, labels, rows, strict=True):
+            if all(args.metric in epoch for epoch in row["history"]):
+                series[f"{label} [{folder}]" if labels.count(label) > 1 else label] = row["history"]
         if not series:
             raise SystemExit(f"model_table.py: no model's history has {args.metric!r}")
         title = args.metric.replace("_", " ") + " per epoch"
