@@ -75,13 +75,18 @@ def _dagger(data, models, tmp_path, *extra):
     return subprocess.run(cmd, capture_output=True, text=True, timeout=600, cwd=tmp_path)
 
 
-def test_a_dagger_round_trains_on_the_visits_and_is_evaluated_beside_round_0(tiny_models,
-                                                                             tmp_path, capsys):
-    data, models = tiny_models
+def _round_one(data: Path, models: Path, tmp_path: Path) -> tuple[Path, dict]:
+    """``pipelines/dagger.py``'s first round on the tiny models: its folder and visits' meta."""
     result = _dagger(data, models, tmp_path)
     assert result.returncode == 0, result.stderr[-3000:]
     round1 = tmp_path / "out" / "round-1"
-    meta = json.loads((round1 / "visits" / "meta.json").read_text())
+    return round1, json.loads((round1 / "visits" / "meta.json").read_text())
+
+
+def test_a_dagger_round_trains_on_the_visits_and_is_evaluated_beside_round_0(tiny_models,
+                                                                             tmp_path, capsys):
+    data, models = tiny_models
+    round1, meta = _round_one(data, models, tmp_path)
     assert meta["rollouts"] == 2 and meta["visits"] > 0
     assert sum(meta["labels"].values()) == meta["visits"]
     trained = json.loads((round1 / "models" / "pano" / "house2-pano_nav" / "training.json")
@@ -128,6 +133,12 @@ def test_a_dagger_round_trains_on_the_visits_and_is_evaluated_beside_round_0(tin
     # the starting models are untouched: round 1 trained into its own folder
     assert "dagger" not in json.loads((models / "pano" / "house2-pano_nav" / "training.json")
                                       .read_text())
+
+
+@pytest.mark.slow
+def test_other_navigator_settings_collect_again_and_evaluate_apart(tiny_models, tmp_path):
+    data, models = tiny_models
+    round1, meta = _round_one(data, models, tmp_path)
     # rollouts ended at the success radius, by a navigator that breaks its turns in place:
     # their own folder, the visits collected again from them and the policy trained again on
     # those; the evaluations in folders of their own too, with the final approach's no-LOC
