@@ -69,6 +69,44 @@ def test_the_latent_keeps_the_papers_compression(resolution, layers, dim):
     assert len(model.encoder.layers) == len(model.decoder.layers) == layers
 
 
+LAYER_CASES = {  # layer (in, out, kernel, stride, padding), input shape, product taken
+    "conv2d to 1x1": ("Conv2d", (512, 256, 4, 2, 1), (5, 512, 2, 2), True),
+    "conv2d to 1x1, bias": ("Conv2d", (8, 6, 3, 1, 1), (5, 8, 1, 1), True),
+    "conv2d to 2x2": ("Conv2d", (16, 32, 4, 2, 1), (5, 16, 4, 4), False),
+    "conv2d unbatched": ("Conv2d", (16, 32, 4, 2, 1), (16, 2, 2), True),
+    "transposed from 1x1": ("ConvTranspose2d", (256, 512, 4, 2, 1), (5, 256, 1, 1), True),
+    "transposed from 2x2": ("ConvTranspose2d", (32, 16, 4, 2, 1), (5, 32, 2, 2), False),
+}
+
+
+@pytest.mark.parametrize("case", list(LAYER_CASES))
+def test_the_fast_convolutions_compute_what_torchs_compute(case, monkeypatch):
+    """Same parameters, same outputs and gradients as the torch layer they stand for; the
+    product where the shapes allow it (torch's own code is not called), torch's elsewhere."""
+    from pano_policy.policies import layers
+
+    name, (cin, cout, k, s, p), shape, product = LAYER_CASES[case]
+    torch.manual_seed(0)
+    ours = getattr(layers, name)(cin, cout, k, stride=s, padding=p, bias=case != "conv2d to 1x1")
+    theirs = getattr(torch.nn, name)(cin, cout, k, stride=s, padding=p, bias=ours.bias is not None)
+    theirs.load_state_dict(ours.state_dict())
+    x = torch.randn(*shape, requires_grad=True)
+    y_theirs = theirs(x)
+    calls = []
+    parent = getattr(torch.nn, name).forward
+    monkeypatch.setattr(getattr(torch.nn, name), "forward",
+                        lambda self, *a: calls.append(1) or parent(self, *a))
+    y_ours = ours(x)
+    assert bool(calls) != product
+    assert y_ours.shape == y_theirs.shape
+    torch.testing.assert_close(y_ours, y_theirs, rtol=1e-5, atol=1e-5)
+    g = torch.randn_like(y_ours)
+    grads = [torch.autograd.grad(y, [x, *m.parameters()], g)
+             for y, m in ((y_ours, ours), (y_theirs, theirs))]
+    for a, b in zip(*grads, strict=True):
+        torch.testing.assert_close(a, b, rtol=1e-4, atol=1e-4)
+
+
 @pytest.mark.parametrize("bad", [dict(resolution=32, num_layers=6), dict(compression=3),
                                  dict(depth_unit="cm"), dict(kernel_size=3)])
 def test_shapes_the_layers_cannot_take_are_refused(bad):

@@ -15,6 +15,7 @@ import torch
 from torch import nn
 
 from pano_policy.policies.frames import rgbd
+from pano_policy.policies.layers import Conv2d
 
 CHANNELS = 4  # RGB + depth
 
@@ -84,7 +85,7 @@ class EncoderConfig:
 
 
 def conv_block(cin: int, cout: int, k: int) -> nn.Sequential:
-    return nn.Sequential(nn.Conv2d(cin, cout, k, stride=2, padding=(k - 2) // 2, bias=False),
+    return nn.Sequential(Conv2d(cin, cout, k, stride=2, padding=(k - 2) // 2, bias=False),
                          nn.BatchNorm2d(cout), nn.ReLU(inplace=True))
 
 

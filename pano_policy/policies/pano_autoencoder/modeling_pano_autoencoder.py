@@ -10,6 +10,7 @@ from torch import nn
 from pano_policy.policies.embedding import adopt_loader_depth_unit
 from pano_policy.policies.encoder import CHANNELS, Encoder
 from pano_policy.policies.frames import DEPTH, RGB
+from pano_policy.policies.layers import ConvTranspose2d
 from pano_policy.policies.pano_autoencoder.configuration_pano_autoencoder import (
     PanoAutoencoderConfig,
 )
@@ -20,7 +21,7 @@ def deconv_block(cin: int, cout: int, k: int, last: bool) -> nn.Sequential:
     (the targets are in [0, 1])."""
     return nn.Sequential(
         nn.BatchNorm2d(cin),
-        nn.ConvTranspose2d(cin, cout, k, stride=2, padding=(k - 2) // 2),
+        ConvTranspose2d(cin, cout, k, stride=2, padding=(k - 2) // 2),
         nn.Sigmoid() if last else nn.ReLU(inplace=True))
 
 
