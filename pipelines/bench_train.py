@@ -11,12 +11,15 @@ settings as training has them (printed):
 1. per model: samples/s of ``--batches`` training steps fed by the training's own batches
    (memory-mapped reads, gathering, tensors: what ``pano-policy train`` does), beside the
    same network's forward + backward + Adam step on one batch of the same size held in
-   memory; the difference is the data loading and bookkeeping share;
+   memory; the difference is the data loading and bookkeeping share; and, for a network
+   whose step runs ``pano_policy.policies.layers``, that raw step with torch's own
+   convolutions in their place (what the layers save), in alternate rounds;
 2. the embedding cache written for the whole bundle (trajectories, panoramas, goal pairs:
    PNG decode + encode + float16 store, into a fresh cache folder) in frames/s, beside the
    encoder's forward on in-memory frames of the same batch size, both as one stream on
    torch's threads and as a stream per core with one thread each (the cache's way); the
-   cache's rate is compared with the faster.
+   cache's rate is compared with the faster; and the one-stream forward with torch's own
+   convolutions.
 """
 
 from __future__ import annotations
@@ -25,6 +28,7 @@ import argparse
 import os
 import tempfile
 import time
+from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
@@ -43,8 +47,42 @@ def _steps(model, opt, batches) -> float:
     return n / (time.perf_counter() - t0)
 
 
-def train_rates(task, batches: int) -> tuple[float, float]:
-    """(pipeline samples/s, raw samples/s) of one task's model."""
+def _pano_layers(model) -> list:
+    from pano_policy.policies import layers
+
+    return [m for m in model.modules() if type(m).__module__ == layers.__name__]
+
+
+def _runs_pano_layers(model, opt, batch) -> bool:
+    """Whether a training step calls any of pano's layers (the policy and the goal checker
+    carry the encoder but train on embeddings)."""
+    calls = []
+    hooks = [m.register_forward_hook(lambda *_: calls.append(1)) for m in _pano_layers(model)]
+    _steps(model, opt, [batch])
+    for h in hooks:
+        h.remove()
+    return bool(calls)
+
+
+@contextmanager
+def torch_layers(model):
+    """The model's ``pano_policy.policies.layers`` convolutions run as the torch layers they
+    subclass (the same parameters), for the before/after of those layers."""
+    from pano_policy.policies import layers
+
+    ours = _pano_layers(model)
+    for m in ours:
+        m.__class__ = m.__class__.__bases__[0]
+    try:
+        yield
+    finally:
+        for m in ours:
+            m.__class__ = getattr(layers, m.__class__.__name__)
+
+
+def train_rates(task, batches: int) -> tuple[float, float, float | None]:
+    """(pipeline samples/s, raw samples/s, raw samples/s with torch's own convolutions, None
+    where a step runs none of pano's layers) of one task's model."""
     import itertools
 
     model = task.build()
@@ -54,8 +92,22 @@ def train_rates(task, batches: int) -> tuple[float, float]:
     warm = list(itertools.islice(task.train_batches(rng, 0, 1), 3))
     _steps(model, opt, warm)  # first touches: page cache, allocator
     pipeline = _steps(model, opt, itertools.islice(task.train_batches(rng, 0, 1), batches))
-    raw = _steps(model, opt, [warm[0]] * batches)
-    return pipeline, raw
+    if not _runs_pano_layers(model, opt, warm[0]):
+        return pipeline, _steps(model, opt, [warm[0]] * batches), None
+    return (pipeline, *_alternating(model, opt, warm[0], batches))
+
+
+def _alternating(model, opt, batch, steps: int, rounds: int = 4) -> tuple[float, float]:
+    """Samples/s of the raw step with pano's layers and with torch's, measured in alternate
+    rounds so that a slow spell of a shared machine falls on both alike."""
+    per = max(1, steps // rounds)
+    n = len(next(iter(batch.values()))) * per  # samples a round
+    ours = theirs = 0.0  # seconds
+    for _ in range(rounds):
+        ours += n / _steps(model, opt, [batch] * per)
+        with torch_layers(model):
+            theirs += n / _steps(model, opt, [batch] * per)
+    return n * rounds / ours, n * rounds / theirs
 
 
 def raw_encoder_rates(encoder, resolution: int, batches: int = 10) -> tuple[float, float]:
@@ -88,8 +140,9 @@ def raw_encoder_rates(encoder, resolution: int, batches: int = 10) -> tuple[floa
     return single, streams
 
 
-def encode_rates(task) -> tuple[float, tuple[float, float], int]:
-    """(cache frames/s over the bundle, the raw encoder rates, frames)."""
+def encode_rates(task) -> tuple[float, tuple[float, float], float, int]:
+    """(cache frames/s over the bundle, the raw encoder rates, the one-stream raw rate with
+    torch's own convolutions, frames)."""
     from pano_policy.training import cache
     from pano_policy.training.data import find_sources
 
@@ -97,6 +150,8 @@ def encode_rates(task) -> tuple[float, tuple[float, float], int]:
     sources = find_sources(task.request.data, task.request.env,
                            ["trajectories", "panoramas", "goal_pairs"])
     raw = raw_encoder_rates(encoder, task.resolution)
+    with torch_layers(encoder):
+        before = raw_encoder_rates(encoder, task.resolution)[0]
     with tempfile.TemporaryDirectory() as tmp:
         os.environ["PANO_CACHE_DIR"] = tmp
         frames, t0 = 0, time.perf_counter()
@@ -104,7 +159,7 @@ def encode_rates(task) -> tuple[float, tuple[float, float], int]:
             cache.embeddings(s, encoder, "bench-" + task.autoencoder_sha256, progress=False)
             frames += s.frames
         rate = frames / (time.perf_counter() - t0)
-    return rate, raw, frames
+    return rate, raw, before, frames
 
 
 def main() -> None:
@@ -123,21 +178,23 @@ def main() -> None:
     print(f"torch {torch.__version__}, {torch.get_num_threads()} threads, "
           f"{os.cpu_count()} cores")
     print("| model | batch | training samples/s | raw network samples/s | loading + "
-          "bookkeeping |\n|---|---|---|---|---|")
+          "bookkeeping | raw, torch's own convolutions |\n|---|---|---|---|---|---|")
     tasks = {}
     for name in ("autoencoder", "nav", "goal_checker"):
         task = TASKS[name](Request(model=name, env=args.env, data=data, out=models,
                                    preset=args.preset, progress=False))
         tasks[name] = task
-        pipeline, raw = train_rates(task, args.batches)
+        pipeline, raw, before = train_rates(task, args.batches)
         print(f"| {task.type_name} | {task.schedule.batch_size} | {pipeline:,.0f} | {raw:,.0f} "
-              f"| {1 - pipeline / raw:.0%} |", flush=True)
-    rate, (single, streams), frames = encode_rates(tasks["nav"])
+              f"| {1 - pipeline / raw:.0%} | {'–' if before is None else f'{before:,.0f}'} |",
+              flush=True)
+    rate, (single, streams), before, frames = encode_rates(tasks["nav"])
     best = max(single, streams)
     print(f"\nembedding cache, whole bundle ({frames:,} frames): {rate:,.0f} frames/s; raw "
           f"encoder forward {single:,.0f} frames/s (one stream, {torch.get_num_threads()} "
           f"threads), {streams:,.0f} frames/s (a stream per core, 1 thread each): the cache "
-          f"runs at {rate / best:.0%} of the faster")
+          f"runs at {rate / best:.0%} of the faster; one stream with torch's own "
+          f"convolutions {before:,.0f} frames/s")
 
 if __name__ == "__main__":
     main()
