@@ -19,7 +19,7 @@ settings as training has them (printed):
    encoder's forward on in-memory frames of the same batch size, both as one stream on
    torch's threads and as a stream per core with one thread each (the cache's way); the
    cache's rate is compared with the faster; and the one-stream forward with torch's own
-   convolutions.
+   convolutions, in alternate rounds.
 """
 
 from __future__ import annotations
@@ -142,16 +142,19 @@ def raw_encoder_rates(encoder, resolution: int, batches: int = 10) -> tuple[floa
 
 def encode_rates(task) -> tuple[float, tuple[float, float], float, int]:
     """(cache frames/s over the bundle, the raw encoder rates, the one-stream raw rate with
-    torch's own convolutions, frames)."""
+    torch's own convolutions, frames); the raw rates are means of three alternate rounds."""
     from pano_policy.training import cache
     from pano_policy.training.data import find_sources
 
     encoder = task.autoencoder.encoder.eval()
     sources = find_sources(task.request.data, task.request.env,
                            ["trajectories", "panoramas", "goal_pairs"])
-    raw = raw_encoder_rates(encoder, task.resolution)
-    with torch_layers(encoder):
-        before = raw_encoder_rates(encoder, task.resolution)[0]
+    rounds = []  # alternate rounds with pano's layers and torch's, as in _alternating
+    for _ in range(3):
+        rounds.append(raw_encoder_rates(encoder, task.resolution))
+        with torch_layers(encoder):
+            rounds[-1] += raw_encoder_rates(encoder, task.resolution)[:1]
+    single, streams, before = (float(np.mean(r)) for r in zip(*rounds, strict=True))
     with tempfile.TemporaryDirectory() as tmp:
         os.environ["PANO_CACHE_DIR"] = tmp
         frames, t0 = 0, time.perf_counter()
@@ -159,7 +162,7 @@ def encode_rates(task) -> tuple[float, tuple[float, float], float, int]:
             cache.embeddings(s, encoder, "bench-" + task.autoencoder_sha256, progress=False)
             frames += s.frames
         rate = frames / (time.perf_counter() - t0)
-    return rate, raw, before, frames
+    return rate, (single, streams), before, frames
 
 
 def main() -> None:
