@@ -5,10 +5,9 @@ last layer takes a 512 × 2 × 2 map to 256 × 1 × 1 and the decoder's first ta
 on one 2-core VM the backward passes of those two cost 30 % of an autoencoder training step
 (batch 64); there, as matrix products, an epoch of the default house1 autoencoder training took
 132 s against 174 s with torch's layers. On another VM (AMD EPYC, AVX-512) the two ways ran
-alike (docs/benchmarks.md). Each class below is its torch parent,
-with the same parameters and state-dict keys, so trained models load either way; it takes the
-product only where it gives the parent's result (up to float rounding), and the parent's own
-code elsewhere.
+alike (docs/benchmarks.md). Each class below is its torch parent, with the same parameters
+and state-dict keys, so trained models load either way; it takes the product only where it
+gives the parent's result (up to float rounding), and the parent's own code elsewhere.
 """
 
 from __future__ import annotations
