@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import statistics
 import tempfile
 import time
 from contextlib import contextmanager
@@ -68,16 +69,25 @@ def _runs_pano_layers(model, opt, batch) -> bool:
 def torch_layers(model):
     """The model's ``pano_policy.policies.layers`` convolutions run as the torch layers they
     subclass (the same parameters), for the before/after of those layers."""
-    from pano_policy.policies import layers
-
-    ours = _pano_layers(model)
-    for m in ours:
-        m.__class__ = m.__class__.__bases__[0]
+    ours = [(m, type(m)) for m in _pano_layers(model)]
+    for m, cls in ours:
+        m.__class__ = cls.__bases__[0]
     try:
         yield
     finally:
-        for m in ours:
-            m.__class__ = getattr(layers, m.__class__.__name__)
+        for m, cls in ours:
+            m.__class__ = cls
+
+
+def _in_turn(model, measure, rounds: int) -> tuple[list, list]:
+    """``measure()``'s results with pano's layers and with torch's, in alternate rounds so that
+    a slow spell of a shared machine falls on both alike."""
+    ours, theirs = [], []
+    for _ in range(rounds):
+        ours.append(measure())
+        with torch_layers(model):
+            theirs.append(measure())
+    return ours, theirs
 
 
 def train_rates(task, batches: int) -> tuple[float, float, float | None]:
@@ -94,20 +104,10 @@ def train_rates(task, batches: int) -> tuple[float, float, float | None]:
     pipeline = _steps(model, opt, itertools.islice(task.train_batches(rng, 0, 1), batches))
     if not _runs_pano_layers(model, opt, warm[0]):
         return pipeline, _steps(model, opt, [warm[0]] * batches), None
-    return (pipeline, *_alternating(model, opt, warm[0], batches))
-
-
-def _alternating(model, opt, batch, steps: int, rounds: int = 4) -> tuple[float, float]:
-    """Samples/s of the raw step with pano's layers and with torch's, measured in alternate
-    rounds so that a slow spell of a shared machine falls on both alike."""
-    per = max(1, steps // rounds)
-    n = len(next(iter(batch.values()))) * per  # samples a round
-    ours = theirs = 0.0  # seconds
-    for _ in range(rounds):
-        ours += n / _steps(model, opt, [batch] * per)
-        with torch_layers(model):
-            theirs += n / _steps(model, opt, [batch] * per)
-    return n * rounds / ours, n * rounds / theirs
+    per = max(1, batches // 4)  # steps a round, 4 rounds
+    ours, theirs = _in_turn(model, lambda: _steps(model, opt, [warm[0]] * per), rounds=4)
+    # rounds of equal size: the harmonic mean is the samples over the seconds of all rounds
+    return pipeline, statistics.harmonic_mean(ours), statistics.harmonic_mean(theirs)
 
 
 def raw_encoder_rates(encoder, resolution: int, batches: int = 10) -> tuple[float, float]:
@@ -149,12 +149,9 @@ def encode_rates(task) -> tuple[float, tuple[float, float], float, int]:
     encoder = task.autoencoder.encoder.eval()
     sources = find_sources(task.request.data, task.request.env,
                            ["trajectories", "panoramas", "goal_pairs"])
-    rounds = []  # alternate rounds with pano's layers and torch's, as in _alternating
-    for _ in range(3):
-        rounds.append(raw_encoder_rates(encoder, task.resolution))
-        with torch_layers(encoder):
-            rounds[-1] += raw_encoder_rates(encoder, task.resolution)[:1]
-    single, streams, before = (float(np.mean(r)) for r in zip(*rounds, strict=True))
+    ours, theirs = _in_turn(encoder, lambda: raw_encoder_rates(encoder, task.resolution), 3)
+    single, streams = np.mean(ours, axis=0).tolist()
+    before = float(np.mean([one_stream for one_stream, _ in theirs]))
     with tempfile.TemporaryDirectory() as tmp:
         os.environ["PANO_CACHE_DIR"] = tmp
         frames, t0 = 0, time.perf_counter()
