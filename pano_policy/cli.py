@@ -26,7 +26,7 @@ def cmd_train(args: argparse.Namespace) -> int:
         model=args.model, env=args.env, data=Path(args.data or lerobot_home() / "pano"),
         out=Path(args.out or models_home()), preset=args.preset, variant=args.variant,
         split=args.split, epochs=args.epochs, batch_size=args.batch_size,
-        learning_rate=args.lr, seed=args.seed, device=args.device,
+        learning_rate=args.lr, lr_schedule=args.lr_schedule, seed=args.seed, device=args.device,
         progress=not args.no_progress,
         autoencoder=Path(args.autoencoder) if args.autoencoder else None,
         encoder_layers=args.encoder_layers, compression=args.compression,
@@ -114,6 +114,9 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--epochs", type=int, help="override the preset's epochs")
     t.add_argument("--batch-size", type=int, help="override the preset's batch size")
     t.add_argument("--lr", type=float, help="override the learning rate (the paper's 1e-3)")
+    t.add_argument("--lr-schedule", help="override the preset's learning-rate schedule: "
+                                         "constant (the paper's) or cosine (down half a "
+                                         "cosine towards 0 at the end)")
     t.add_argument("--seed", type=int, default=0, help="seed of every random choice")
     t.add_argument("--device", default="auto", help="auto (a GPU where there is one), cpu, cuda")
     t.add_argument("--no-progress", action="store_true", help="no progress bars")

@@ -92,6 +92,19 @@ def test_the_same_command_again_is_up_to_date(trained, capsys):
     assert before == after
 
 
+def test_the_learning_rate_schedule_is_chosen_on_the_command_line_and_recorded(trained,
+                                                                             tmp_path):
+    data, out = trained
+    record = json.loads((_folder(out, "pano_nav") / "training.json").read_text())
+    assert "lr_schedule" not in record["schedule"]  # constant: as recorded before the choice
+    assert _train(data, tmp_path, "--model", "goal_checker", "--autoencoder",
+                  str(_folder(out, "pano_autoencoder")), "--lr-schedule", "cosine") == 0
+    folder = _folder(tmp_path, "pano_goal_checker")
+    assert json.loads((folder / "training.json").read_text())["schedule"]["lr_schedule"] == (
+        "cosine")
+    assert "| lr schedule | cosine |" in (folder / "README.md").read_text()
+
+
 def test_the_embedding_cache_is_keyed_by_autoencoder_and_dataset(trained, tmp_path):
     from pano_policy.training.cache import cache_key
     from pano_policy.training.data import open_source
@@ -219,6 +232,8 @@ def test_bad_input_is_one_line_before_any_work(trained, tmp_path, capsys):
     one_line_error(capsys, [*base, "--model", "nav", "--preset", "huge"],
                    "unknown training preset 'huge'", "tiny")
     one_line_error(capsys, [*base, "--model", "nav", "--epochs", "0"], "--epochs")
+    one_line_error(capsys, [*base, "--model", "nav", "--lr-schedule", "linear"],
+                   "unknown --lr-schedule 'linear'", "cosine")
     one_line_error(capsys, [*base, "--model", "autoencoder", "--preset", "tiny",
                             "--encoder-layers", "6"], "resolution 32 cannot take 6", "32²")
     one_line_error(capsys, [*base, "--model", "autoencoder", "--preset", "tiny",

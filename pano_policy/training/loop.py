@@ -14,10 +14,11 @@ prints; the others wait for it.
 from __future__ import annotations
 
 import json
+import math
 import shutil
 import time
 from collections.abc import Callable, Iterator
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
@@ -31,6 +32,7 @@ from pano_dataset.atomic import atomic_write, is_partial, partial_path
 
 CHECKPOINT = "epoch-{:04d}"
 BEST = "best.safetensors"
+LR_SCHEDULES = ("constant", "cosine")
 
 
 @dataclass(frozen=True)
@@ -41,6 +43,36 @@ class Schedule:
     batch_size: int
     learning_rate: float
     seed: int
+    lr_schedule: str = "constant"
+    """``constant``: ``learning_rate`` throughout (the paper's Adam); ``cosine``: ``learning_rate``
+    in the first epoch, then down a half cosine towards 0 after the last, one value per epoch
+    (a pure function of the epoch, so a resumed run goes on exactly as an unbroken one)."""
+
+    def __post_init__(self):
+        if self.lr_schedule not in LR_SCHEDULES:
+            raise ValueError(f"lr_schedule must be one of {', '.join(LR_SCHEDULES)}, got "
+                             f"{self.lr_schedule!r}")
+
+    def lr(self, epoch: int) -> float:
+        """The learning rate of ``epoch`` (1-based)."""
+        if self.lr_schedule == "constant":
+            return self.learning_rate
+        return self.learning_rate * 0.5 * (1 + math.cos(math.pi * (epoch - 1) / self.epochs))
+
+    def describe(self) -> dict:
+        """The schedule as recorded in ``training.json``, whose hash decides "up to date": a
+        constant schedule leaves ``lr_schedule`` out, so models trained before it existed
+        stay up to date."""
+        record = asdict(self)
+        if self.lr_schedule == "constant":
+            del record["lr_schedule"]
+        return record
+
+    def work_key(self) -> dict:
+        """What the work folder is keyed by: the epochs too where the learning rate depends
+        on them, so that only a constant schedule's longer run resumes a shorter one's."""
+        return {**self.describe(), "epochs": self.epochs if self.lr_schedule != "constant"
+                else None}
 
 
 def accelerator_for(device: str) -> Accelerator:
@@ -128,6 +160,8 @@ class Trainer:
             start = time.perf_counter()
             self.model.train()
             total, count = 0.0, 0
+            for group in self.optimizer.param_groups:
+                group["lr"] = self.schedule.lr(epoch)
             bar = tqdm(train(rng, acc.process_index, acc.num_processes), total=steps,
                        desc=f"epoch {epoch}/{self.schedule.epochs}", unit="batch",
                        disable=not (progress and acc.is_main_process), leave=False)

@@ -9,10 +9,12 @@ from pano_dataset.errors import PanoError
 
 @dataclass(frozen=True)
 class Stage:
-    """One model's epochs and batch size in a preset."""
+    """One model's epochs, batch size and learning-rate schedule in a preset."""
 
     epochs: int
     batch_size: int
+    lr_schedule: str = "constant"
+    """``constant`` (the paper's) or ``cosine`` (``training.loop.Schedule``)."""
 
 
 @dataclass(frozen=True)

@@ -31,7 +31,13 @@ from pano_policy.policies.frames import EMBEDDINGS
 from pano_policy.policies.loading import load_model, model_sha256
 from pano_policy.training import cache, dagger, figures, metrics
 from pano_policy.training.data import decoded, find_sources
-from pano_policy.training.loop import Schedule, Trainer, accelerator_for, batches
+from pano_policy.training.loop import (
+    LR_SCHEDULES,
+    Schedule,
+    Trainer,
+    accelerator_for,
+    batches,
+)
 from pano_policy.training.presets import preset
 from pano_policy.training.samples import (
     SPLITS,
@@ -79,6 +85,7 @@ class Request:
     epochs: int | None = None
     batch_size: int | None = None
     learning_rate: float | None = None
+    lr_schedule: str | None = None
     seed: int = 0
     device: str = "auto"
     progress: bool = True
@@ -106,6 +113,9 @@ class Request:
             raise PanoError("--batch-size must be at least 2 (BatchNorm)")
         if self.learning_rate is not None and not self.learning_rate > 0:
             raise PanoError(f"--lr must be positive, got {self.learning_rate}")
+        if self.lr_schedule is not None and self.lr_schedule not in LR_SCHEDULES:
+            raise PanoError(f"unknown --lr-schedule {self.lr_schedule!r}; choose one of "
+                            f"{', '.join(LR_SCHEDULES)}")
         if self.device not in ("auto", "cpu", "cuda"):
             raise PanoError(f"--device must be auto, cpu or cuda, got {self.device!r}")
         from pano_policy.policies.pano_nav.configuration_pano_nav import VARIANTS
@@ -120,7 +130,8 @@ class Request:
         p = preset(self.preset)
         s = getattr(p, stage)
         return Schedule(self.epochs or s.epochs, self.batch_size or s.batch_size,
-                        self.learning_rate or p.learning_rate, self.seed)
+                        self.learning_rate or p.learning_rate, self.seed,
+                        self.lr_schedule or s.lr_schedule)
 
 
 TASKS: dict[str, type[Task]] = {}
@@ -166,7 +177,7 @@ class Task:
     def record(self) -> dict:
         """Everything the model depends on: its hash decides "up to date"."""
         return {"type": self.type_name, "config": self.config_dict(),
-                "schedule": asdict(self.schedule), "split": self.request.split,
+                "schedule": self.schedule.describe(), "split": self.request.split,
                 "datasets": {k: s.describe() for k, s in self.sources.items()}}
 
     def config_dict(self) -> dict:
@@ -191,9 +202,10 @@ class Task:
             raise PanoError(f"--batch-size {self.schedule.batch_size} is split over "
                             f"{acc.num_processes} processes: it must be at least "
                             f"{2 * acc.num_processes} (two examples each, for BatchNorm)")
-        # the work folder is the same for any number of epochs: a longer run resumes
-        unbounded = json_sha256({**record, "schedule": {**record["schedule"], "epochs": None}})
-        work = self.request.out / ".work" / self.prefix / f"{self.name()}-{unbounded[:12]}"
+        # a constant schedule's work folder is the same for any number of epochs: a longer
+        # run resumes
+        key = json_sha256({**record, "schedule": self.schedule.work_key()})
+        work = self.request.out / ".work" / self.prefix / f"{self.name()}-{key[:12]}"
         torch.manual_seed(self.schedule.seed)
         model = self.build()
         trainer = Trainer(model, self.params(model), self.schedule, work, acc, self.score,
