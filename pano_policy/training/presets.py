@@ -34,9 +34,11 @@ class TrainPreset:
 PRESETS = {
     # seconds, on the tiny datasets (32²): for tests and trying things out
     "tiny": TrainPreset(5, Stage(2, 32), Stage(3, 32), Stage(3, 32)),
-    # the default datasets (64²) on a 2-core CPU: docs/models.md gives the times; the goal
-    # checker takes the paper's 300 epochs (13 min here), which sharpen its 360° checks
-    "default": TrainPreset(6, Stage(8, 64), Stage(25, 256), Stage(300, 256)),
+    # the default datasets (64²) on a 2-core CPU: docs/models.md gives the times. The policy
+    # and the goal checker go down a cosine: the policy's 25 epochs then navigate better, and
+    # the goal checker's 100 score what the paper's 300 at a constant rate do
+    "default": TrainPreset(6, Stage(8, 64), Stage(25, 256, "cosine"),
+                           Stage(100, 256, "cosine")),
     # the paper's epochs (256², a GPU)
     "paper": TrainPreset(6, Stage(200, 64), Stage(200, 256), Stage(300, 256)),
 }
