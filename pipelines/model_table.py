@@ -23,7 +23,8 @@ PAPER = {"pano_nav": "0.91 (avg)", "pano_goal_checker": "0.95 (avg)", "pano_auto
 def _label(row: dict) -> str:
     """A row's model name and the data it was trained on: two roots often hold the same name."""
     counts = [f"{row[key]:,} {key}" for key in ("goals", "trajectories") if row[key] != ""]
-    return f"{row['model']} ({', '.join([*counts, row['split'] + ' split'])})"
+    return (f"{row['model']} ({', '.join([*counts, row['split'] + ' split'])}; "
+            f"{row['lr']} learning rate)")
 
 
 def _row(folder: Path) -> dict:
@@ -47,7 +48,8 @@ def _row(folder: Path) -> dict:
                   f", easy neg. {k['easy_negative']['accuracy']:.3f})")
     seconds = sum(h.get("seconds", 0) for h in history)
     return {"model": folder.name, "goals": goals, "trajectories": traj,
-            "split": record["split"], "test": metric, "paper": PAPER[kind],
+            "split": record["split"], "lr": record["schedule"].get("lr_schedule", "constant"),
+            "test": metric, "paper": PAPER[kind],
             "best epoch": f"{test['best_epoch']} / {len(history)}",
             "time": f"{seconds / 60:.1f} min", "history": history}
 
