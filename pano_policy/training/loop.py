@@ -71,8 +71,10 @@ class Schedule:
     def work_key(self) -> dict:
         """What the work folder is keyed by: the epochs too where the learning rate depends
         on them, so that only a constant schedule's longer run resumes a shorter one's."""
-        return {**self.describe(), "epochs": self.epochs if self.lr_schedule != "constant"
-                else None}
+        key = self.describe()
+        if self.lr_schedule == "constant":
+            key["epochs"] = None
+        return key
 
 
 def accelerator_for(device: str) -> Accelerator:
